@@ -1,0 +1,3 @@
+"""Analysis of recorded studies: logs -> tidy frames -> measures -> statistics -> figures.
+
+``analysis`` reads logs only; it never re-simulates or re-plans (DESIGN.md)."""
