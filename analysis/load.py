@@ -1,0 +1,466 @@
+"""Recorded sessions to tidy frames: one trial's MCAP to a ``TrialLog`` plus its time series,
+and a whole ``sessions/`` folder to a ``LoadedStudy`` (trials, answers, what was left out).
+
+Reads the files ``study.recorder.McapRecorder`` writes; a file whose writer died is salvaged
+record by record and reported as incomplete. Nothing is ever left out silently.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import warnings
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap_ros2.decoder import DecoderFactory
+
+from analysis.trial_log import TrialLog
+from study.design import load_design
+from study.questionnaire.items import Questionnaire
+from study.recorder import (
+    METADATA_RESULT,
+    METADATA_TRIAL,
+    STATUS_ABORTED,
+    STATUS_INCOMPLETE,
+    TOPIC_CORRECTION,
+    TOPIC_CORRECTION_TRAJECTORY,
+    TOPIC_EVENTS,
+    TOPIC_JOINT_STATES,
+    TOPIC_PLAN,
+    TOPIC_PLAN_THETA,
+    TOPIC_TAU_EXT,
+    TOPIC_TAU_THRESHOLDED,
+    TOPIC_THETA,
+    TOPIC_TRIAL_END,
+    TOPIC_UPDATE,
+    TOPIC_WRENCH,
+    TrialInfo,
+    is_marked_incomplete,
+)
+from study.robot.types import Trajectory, WeightUpdate
+
+SERIES = ("theta", "interaction", "joint_states")
+TRIAL_COLUMNS = ("participant", "strategy", "task", "trial", "status", "included", "path")
+EXCLUDED_COLUMNS = ("path", "participant", "strategy", "task", "trial", "reason")
+
+# Topics decoded for every trial (the TrialLog needs them); the rest only on request.
+_LOG_TOPICS = frozenset({TOPIC_UPDATE, TOPIC_TRIAL_END, TOPIC_EVENTS,
+                         TOPIC_TAU_THRESHOLDED})
+_SERIES_TOPICS = {"theta": {TOPIC_THETA},
+                  "interaction": {TOPIC_WRENCH, TOPIC_TAU_EXT, TOPIC_TAU_THRESHOLDED},
+                  "joint_states": {TOPIC_JOINT_STATES},
+                  "plans": {TOPIC_PLAN, TOPIC_PLAN_THETA},
+                  "corrections": {TOPIC_CORRECTION, TOPIC_CORRECTION_TRAJECTORY}}
+_WRENCH_COLUMNS = ("force_x", "force_y", "force_z", "torque_x", "torque_y", "torque_z")
+
+
+@dataclass(frozen=True)
+class TrialRecording:
+    """Everything one trial file holds.
+
+    log: the ``TrialLog`` every measure is computed from (meta: participant, strategy, task,
+    trial, status, condition, seed, familiarisation, path);
+    status: 'complete', 'aborted' or 'incomplete' (writer died or file marked);
+    complete: the writer finished the file and it carries no incomplete marker;
+    salvage_error: why reading stopped early (a torn tail), None for an intact file;
+    theta: columns t, <features> (one row per /theta sample);
+    interaction: t, force_x..torque_z, tau_ext_<joint>..., tau_thresholded_<joint>...;
+    joint_states: t, q_<joint>..., dq_<joint>..., tau_<joint>...;
+    updates: (t, WeightUpdate); plans: (t, Trajectory, theta (F,));
+    corrections: (t, index, delta_q (dof,), corrected Trajectory);
+    events: t, kind, detail. Frames not requested with ``series`` are empty.
+    """
+
+    path: Path
+    info: TrialInfo
+    metadata: dict[str, str]
+    status: str
+    complete: bool
+    salvage_error: str | None
+    log: TrialLog
+    updates: list[tuple[float, WeightUpdate]]
+    events: pd.DataFrame
+    theta: pd.DataFrame = field(default_factory=pd.DataFrame)
+    interaction: pd.DataFrame = field(default_factory=pd.DataFrame)
+    joint_states: pd.DataFrame = field(default_factory=pd.DataFrame)
+    plans: list[tuple[float, Trajectory, np.ndarray]] = field(default_factory=list)
+    corrections: list[tuple[float, int, np.ndarray, Trajectory]] = field(default_factory=list)
+    abort_reason: str = ""
+
+
+@dataclass(frozen=True)
+class LoadedStudy:
+    """A sessions folder, ready for ``analysis.metrics`` and ``analysis.stats``.
+
+    trial_logs: the trials of the 2 x 2 analysis, in the order of ``trials[trials.included]``;
+    trials: one row per recording found (TRIAL_COLUMNS plus condition, seed, attempt file);
+    answers: participant, strategy, task, one column per item id (raw 1-7, not reverse-coded);
+    excluded: path, participant, strategy, task, trial, reason (familiarisation, aborted,
+    incomplete, unreadable, duplicate) for every recording left out;
+    questionnaire: the protocol's ``Questionnaire`` when the protocol file named in the
+    session manifest is found with the recorded SHA-256, else None;
+    series: long frames (participant, strategy, task, trial, then the per-trial columns of
+    ``TrialRecording``) for the time series requested with ``series=``.
+    """
+
+    trial_logs: list[TrialLog]
+    trials: pd.DataFrame
+    answers: pd.DataFrame
+    excluded: pd.DataFrame
+    questionnaire: Questionnaire | None = None
+    series: dict[str, pd.DataFrame] = field(default_factory=dict)
+
+
+# -- one file --------------------------------------------------------------------------------
+
+
+def _scan(path: Path) -> tuple[list[object], bool, str | None]:
+    """Every record of ``path`` in file order up to a torn tail: (records, finished, error).
+
+    The stream reader works without the summary a killed writer never wrote. Chunks are
+    opened here with their CRC checked, so a half-written or zero-filled chunk is dropped
+    rather than decoded into wrong numbers (and the outer stream needs no running CRC).
+    """
+    records: list[object] = []
+    finished, error = False, None
+    with open(path, "rb") as file:
+        iterator: Iterator[object] = StreamReader(file, emit_chunks=True).records
+        while True:
+            try:
+                record = next(iterator)
+                if isinstance(record, Chunk):
+                    records.extend(breakup_chunk(record, validate_crc=True))
+                    continue
+            except StopIteration:
+                break
+            except Exception as exc:  # a truncated or torn record ends the salvage
+                error = f"{type(exc).__name__}: {exc}"
+                break
+            if isinstance(record, Footer):
+                finished = True
+            records.append(record)
+    return records, finished and error is None, error  # the closing magic counts too
+
+
+def _seconds(ns: int, start_ns: int) -> float:
+    return (ns - start_ns) / 1e9
+
+
+def _trajectory(msg: object, start_ns: int) -> Trajectory:
+    stamp = msg.header.stamp
+    base = stamp.sec * 1_000_000_000 + stamp.nanosec - start_ns
+    times = [(base + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec) / 1e9
+             for p in msg.points]
+    return Trajectory(waypoints=np.array([list(p.positions) for p in msg.points], dtype=float),
+                      times=np.array(times))
+
+
+def _nan_list(values: Sequence[float | None]) -> np.ndarray:
+    return np.array([math.nan if v is None else v for v in values], dtype=float)
+
+
+def read_recording(path: str | Path, *, series: Iterable[str] = SERIES) -> TrialRecording:
+    """Read one trial file (finished or salvaged). ``series``: which of "theta",
+    "interaction", "joint_states", "plans", "corrections" to decode besides the log."""
+    path = Path(path)
+    wanted = set(series)
+    unknown = wanted - set(_SERIES_TOPICS)
+    if unknown:
+        raise ValueError(f"unknown series {sorted(unknown)}; choose from {list(_SERIES_TOPICS)}")
+    topics = set(_LOG_TOPICS).union(*(_SERIES_TOPICS[s] for s in wanted))
+    try:
+        records, finished, error = _scan(path)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc}") from exc
+    if error is not None and not records:
+        raise ValueError(f"{path}: not an MCAP file ({error})")
+    metadata: dict[str, dict[str, str]] = {}
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    messages: list[Message] = []
+    for record in records:
+        if isinstance(record, Message):
+            messages.append(record)
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Metadata):
+            metadata.setdefault(record.name, dict(record.metadata))
+    if METADATA_TRIAL not in metadata:
+        raise ValueError(f"{path}: no '{METADATA_TRIAL}' metadata record: not a phri-study "
+                         "trial recording")
+    meta = metadata[METADATA_TRIAL]
+    try:
+        info = TrialInfo.from_metadata(meta)
+        start_ns = int(meta["start_time_ns"])
+    except (KeyError, ValueError) as exc:
+        raise ValueError(f"{path}: trial metadata: {exc}") from exc
+
+    factory = DecoderFactory()
+    decoded: dict[str, list[tuple[int, object]]] = {topic: [] for topic in topics}
+    decoders: dict[int, object] = {}
+    messages.sort(key=lambda m: m.log_time)  # stable: equal stamps keep file order
+    for message in messages:
+        channel = channels.get(message.channel_id)
+        if channel is None or channel.topic not in topics:
+            continue
+        decode = decoders.get(channel.id)
+        if decode is None:
+            decode = factory.decoder_for(channel.message_encoding,
+                                         schemas.get(channel.schema_id))
+            if decode is None:
+                raise ValueError(f"{path}: cannot decode topic {channel.topic} "
+                                 f"({channel.message_encoding})")
+            decoders[channel.id] = decode
+        decoded[channel.topic].append((message.log_time, decode(message.data)))
+
+    features, joints = info.feature_names, info.joint_names
+    f = len(features)
+    updates = []
+    for ns, msg in decoded[TOPIC_UPDATE]:
+        u = json.loads(msg.data)
+        updates.append((_seconds(ns, start_ns), WeightUpdate(
+            time=u["time"], strategy=u["strategy"], theta_before=u["theta_before"],
+            theta_after=u["theta_after"], delta_phi=u["delta_phi"], chosen=u["chosen"],
+            scores=np.array(u["scores"], dtype=float))))
+    event_rows = []
+    for ns, msg in decoded[TOPIC_EVENTS]:
+        e = json.loads(msg.data)
+        event_rows.append((_seconds(ns, start_ns), e["kind"], e["detail"]))
+    events = pd.DataFrame(event_rows, columns=["t", "kind", "detail"])
+    end = decoded[TOPIC_TRIAL_END]
+    if end:
+        end_ns, end_msg = end[-1]
+        payload = json.loads(end_msg.data)
+        recorded_status = payload["status"]
+        phis = [_nan_list(payload[k]) for k in ("phi_executed", "phi_final_plan", "phi_ideal")]
+        duration = _seconds(end_ns, start_ns)
+    else:
+        recorded_status = STATUS_ABORTED if finished else STATUS_INCOMPLETE
+        phis = [np.full(f, np.nan)] * 3
+        duration = _seconds(max((m.log_time for m in messages), default=start_ns), start_ns)
+    complete = finished and not is_marked_incomplete(path)
+    status = recorded_status if complete else STATUS_INCOMPLETE
+    abort_reason = ""
+    if status == STATUS_ABORTED:
+        reasons = events.loc[events["kind"] == "abort", "detail"]
+        abort_reason = metadata.get(METADATA_RESULT, {}).get("reason", "") or (
+            reasons.iloc[-1] if len(reasons) else "")
+
+    tau_thr = decoded[TOPIC_TAU_THRESHOLDED]
+    interaction_times = np.array([_seconds(ns, start_ns) for ns, _ in tau_thr])
+    torques = np.array([list(m.effort) for _, m in tau_thr], dtype=float).reshape(-1, len(joints))
+    log = TrialLog(
+        feature_names=features, theta_star=info.theta_star, theta0=info.theta0,
+        update_times=np.array([u.time for _, u in updates]),  # the learner's own clock
+        thetas=np.array([u.theta_after for _, u in updates]).reshape(-1, f),
+        interaction_times=interaction_times, interaction_torques=torques,
+        sample_period=info.sample_period, phi_executed=phis[0], phi_final_plan=phis[1],
+        phi_ideal=phis[2], duration=duration,
+        meta={"participant": info.participant, "strategy": info.strategy, "task": info.task,
+              "trial": info.trial, "status": status, "condition": info.condition,
+              "seed": info.seed, "familiarisation": info.familiarisation, "path": str(path),
+              "protocol_sha256": info.protocol_sha256,
+              "package_version": meta.get("package_version", "")},
+    )
+    frames: dict[str, object] = {}
+    if "theta" in wanted:
+        frames["theta"] = pd.DataFrame(
+            [(_seconds(ns, start_ns), *m.data) for ns, m in decoded[TOPIC_THETA]],
+            columns=["t", *features])
+    if "interaction" in wanted:
+        wrench = decoded[TOPIC_WRENCH]
+        ext = decoded[TOPIC_TAU_EXT]
+        counts = (len(wrench), len(ext), len(tau_thr))
+        if finished and len(set(counts)) > 1:
+            raise ValueError(f"{path}: interaction topics have different sample counts "
+                             f"{counts}")
+        n = min(counts)  # a torn tail can cut between the three messages of one sample
+        rows = [(_seconds(ns, start_ns), w.wrench.force.x, w.wrench.force.y, w.wrench.force.z,
+                 w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z, *e.effort, *h.effort)
+                for (ns, w), (_, e), (_, h) in zip(wrench[:n], ext[:n], tau_thr[:n],
+                                                     strict=True)]
+        frames["interaction"] = pd.DataFrame(rows, columns=[
+            "t", *_WRENCH_COLUMNS, *(f"tau_ext_{j}" for j in joints),
+            *(f"tau_thresholded_{j}" for j in joints)])
+    if "joint_states" in wanted:
+        frames["joint_states"] = pd.DataFrame(
+            [(_seconds(ns, start_ns), *m.position, *m.velocity, *m.effort)
+             for ns, m in decoded[TOPIC_JOINT_STATES]],
+            columns=["t", *(f"q_{j}" for j in joints), *(f"dq_{j}" for j in joints),
+                     *(f"tau_{j}" for j in joints)])
+    if "plans" in wanted:
+        thetas = {ns: np.array(m.data) for ns, m in decoded[TOPIC_PLAN_THETA]}
+        frames["plans"] = [(_seconds(ns, start_ns), _trajectory(m, start_ns),
+                            thetas.get(ns, np.full(f, np.nan)))
+                           for ns, m in decoded[TOPIC_PLAN]]
+    if "corrections" in wanted:
+        corrected = decoded[TOPIC_CORRECTION_TRAJECTORY]
+        frames["corrections"] = [
+            (_seconds(ns, start_ns), int(c["index"]), np.array(c["delta_q"], dtype=float),
+             _trajectory(traj, start_ns))
+            for (ns, m), (_, traj) in zip(decoded[TOPIC_CORRECTION], corrected, strict=True)
+            for c in [json.loads(m.data)]]
+    return TrialRecording(path=path, info=info, metadata=meta, status=status,
+                          complete=complete, salvage_error=error, log=log, updates=updates,
+                          events=events, abort_reason=abort_reason, **frames)
+
+
+def read_trial(path: str | Path) -> TrialLog:
+    """The ``TrialLog`` of one trial file; a salvaged file has meta['status'] 'incomplete'."""
+    return read_recording(path, series=()).log
+
+
+# -- a sessions folder -------------------------------------------------------------------------
+
+
+def _natural_key(text: str) -> list[object]:
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text)]
+
+
+def _manifest_attempts(folder: Path) -> tuple[dict, dict[str, dict]]:
+    """The session manifest (or {}) and, per attempt file name, its trial entry + attempt."""
+    path = folder / "session.json"
+    if not path.exists():
+        return {}, {}
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        warnings.warn(f"{path}: manifest is not valid JSON ({exc}); using the recordings "
+                      "alone", stacklevel=3)
+        return {}, {}
+    attempts: dict[str, dict] = {}
+    for entry in manifest.get("trials", []):
+        for attempt in entry.get("attempts", []):
+            attempts[attempt.get("file", "")] = {"kind": entry.get("kind"), **attempt}
+    return manifest, attempts
+
+
+def _questionnaire(manifests: list[tuple[Path, dict]]) -> Questionnaire | None:
+    for folder, manifest in manifests:
+        protocol = manifest.get("protocol") or {}
+        source = protocol.get("source")
+        if not source:
+            continue
+        candidates = [Path(source), folder / source, folder.parent / source]
+        for candidate in candidates:
+            if not candidate.is_file():
+                continue
+            design = load_design(candidate)
+            if protocol.get("sha256") and design.sha256 != protocol["sha256"]:
+                warnings.warn(f"{candidate}: SHA-256 differs from the one recorded in "
+                              f"{folder / 'session.json'}; questionnaire not loaded",
+                              stacklevel=3)
+                return None
+            return design.questionnaire
+    return None
+
+
+def read_answers(folder: Path) -> pd.DataFrame:
+    """``answers.tsv`` of one participant as participant, strategy, task, <item ids>."""
+    path = folder / "answers.tsv"
+    if not path.exists():
+        return pd.DataFrame(columns=["participant", "strategy", "task"])
+    raw = pd.read_csv(path, sep="\t", dtype=str, keep_default_na=False)
+    missing = {"participant_id", "strategy", "task", "item", "response"} - set(raw.columns)
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {sorted(missing)}")
+    for row, value in zip(raw.index, raw["response"], strict=True):
+        if not re.fullmatch(r"-?\d+", value):
+            raise ValueError(f"{path}: row {row + 2}, column response: {value!r} is not an "
+                             "integer")
+    raw["response"] = raw["response"].astype(int)
+    items = list(dict.fromkeys(raw["item"]))
+    wide = raw.pivot_table(index=["participant_id", "strategy", "task"], columns="item",
+                           values="response", aggfunc="last").reset_index()
+    wide = wide.rename(columns={"participant_id": "participant"})
+    wide.columns.name = None
+    return wide[["participant", "strategy", "task", *items]]
+
+
+def load_sessions(path: str | Path, *, series: Iterable[str] = ("theta",)) -> LoadedStudy:
+    """Every recording under ``path`` (a sessions folder with ``sub-<id>/`` folders, or one
+    participant's folder). Familiarisation trials are left out of ``trial_logs`` (reason
+    'familiarisation'); incomplete, aborted, unreadable and duplicate recordings are left out
+    with a ``warnings.warn`` naming each file; all of them are listed in ``excluded``."""
+    root = Path(path)
+    if not root.is_dir():
+        raise FileNotFoundError(f"no sessions folder at {root}")
+    series = tuple(series)
+    folders = sorted((p for p in root.glob("sub-*") if p.is_dir()),
+                     key=lambda p: _natural_key(p.name))
+    if not folders and any(root.glob("*.mcap")):
+        folders = [root]
+    trial_rows, excluded_rows, logs, answers = [], [], [], []
+    frames: dict[str, list[pd.DataFrame]] = {name: [] for name in series}
+    manifests: list[tuple[Path, dict]] = []
+    seen: dict[tuple, str] = {}
+    for folder in folders:
+        manifest, attempts = _manifest_attempts(folder)
+        if manifest:
+            manifests.append((folder, manifest))
+        answers.append(read_answers(folder))
+        for file in sorted(folder.glob("*.mcap"), key=lambda p: _natural_key(p.name)):
+            attempt = attempts.get(file.name, {})
+            try:
+                recording = read_recording(file, series=series)
+            except ValueError as exc:
+                reason = f"unreadable: {exc}"
+                excluded_rows.append({"path": str(file), "reason": reason})
+                trial_rows.append({"path": str(file), "status": "unreadable",
+                                   "included": False})
+                warnings.warn(f"left out {file}: {reason}", stacklevel=2)
+                continue
+            info = recording.info
+            key = (info.participant, info.strategy, info.task, info.trial)
+            base = {"participant": info.participant, "strategy": info.strategy,
+                    "task": info.task, "trial": info.trial}
+            reason = ""
+            if info.familiarisation or attempt.get("kind") == "familiarisation":
+                reason = "familiarisation"
+            elif recording.status == STATUS_INCOMPLETE:
+                why = "the writer did not finish the file"
+                if is_marked_incomplete(file):
+                    why = f"marked incomplete ({why})"
+                reason = f"incomplete: {why}"
+            elif recording.status == STATUS_ABORTED:
+                reason = f"aborted: {recording.abort_reason or 'no reason recorded'}"
+            elif attempt.get("status") in ("incomplete", "aborted"):
+                reason = f"{attempt['status']} in the session manifest"
+            elif key in seen:
+                reason = f"duplicate of {seen[key]}"
+            included = not reason
+            status = recording.status
+            trial_rows.append({**base, "status": status, "included": included,
+                               "path": str(file), "condition": info.condition,
+                               "seed": info.seed})
+            if not included:
+                excluded_rows.append({"path": str(file), **base, "reason": reason})
+                if reason != "familiarisation":
+                    warnings.warn(f"left out {file}: {reason}", stacklevel=2)
+                continue
+            seen[key] = file.name
+            logs.append(recording.log)
+            for name in series:
+                frame = getattr(recording, name)
+                if isinstance(frame, pd.DataFrame) and len(frame):
+                    frames[name].append(frame.assign(**base)[[*base, *frame.columns]])
+    trials = pd.DataFrame(trial_rows, columns=[*TRIAL_COLUMNS, "condition", "seed"])
+    excluded = pd.DataFrame(excluded_rows, columns=list(EXCLUDED_COLUMNS))
+    answer_frame = (pd.concat([a for a in answers if len(a)], ignore_index=True)
+                    if any(len(a) for a in answers)
+                    else pd.DataFrame(columns=["participant", "strategy", "task"]))
+    return LoadedStudy(
+        trial_logs=logs, trials=trials, answers=answer_frame, excluded=excluded,
+        questionnaire=_questionnaire(manifests),
+        series={name: (pd.concat(parts, ignore_index=True) if parts else pd.DataFrame())
+                for name, parts in frames.items()},
+    )

@@ -1,0 +1,91 @@
+"""``phri analyze SESSIONS --out DIR``: recorded sessions -> metrics.csv (one row per trial),
+theta_series.csv (weights over time, Fig. 6), excluded.csv and the statistics tables.
+
+Reads sessions with ``analysis.load``; left-out trials are listed and warned about.
+"""
+
+from __future__ import annotations
+
+import argparse
+import warnings
+from pathlib import Path
+
+import pandas as pd
+
+from analysis.metrics import measures_frame, theta_series
+from analysis.tables import study_tables, write_tables
+from study.cli.stats import add_method_option, emit_warnings
+from study.questionnaire.items import Questionnaire
+
+
+def check_answers(answers: pd.DataFrame, questionnaire: Questionnaire, source: str) -> None:
+    """Every answer an integer on the questionnaire's scale; error names participant,
+    condition and item."""
+    missing = [i for i in questionnaire.item_ids if i not in answers.columns]
+    if missing:
+        raise ValueError(f"{source}: answers have no item(s) {missing}")
+    lo, hi = questionnaire.scale_min, questionnaire.scale_max
+    for _, row in answers.iterrows():
+        for item in questionnaire.item_ids:
+            value = pd.to_numeric(row[item], errors="coerce")
+            if pd.isna(value):
+                if not pd.isna(row[item]):
+                    raise ValueError(
+                        f"{source}: {row['participant']} {row['strategy']}:"
+                        f"{row['task']} {item}: non-numeric answer {row[item]!r}"
+                    )
+                continue
+            if value != round(value) or not lo <= value <= hi:
+                raise ValueError(
+                    f"{source}: {row['participant']} {row['strategy']}:"
+                    f"{row['task']} {item}: {row[item]!r} is outside {lo}-{hi}"
+                )
+
+
+def run(args: argparse.Namespace) -> int:
+    from analysis.load import load_sessions  # the loader pulls in mcap; only needed here
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        study = load_sessions(args.sessions)
+        if not study.trial_logs:
+            raise ValueError(f"{args.sessions}: no complete trials to analyse")
+        metrics = measures_frame(study.trial_logs)
+        metrics.to_csv(out / "metrics.csv", index=False)
+        theta_series(study.trial_logs).to_csv(out / "theta_series.csv", index=False)
+        study.excluded.to_csv(out / "excluded.csv", index=False)
+        answers = study.answers if len(study.answers) else None
+        questionnaire = study.questionnaire
+        if answers is not None and questionnaire is None:
+            warnings.warn(
+                f"{args.sessions}: answers found but the protocol's questionnaire could not "
+                "be loaded (see above); questionnaire scales not analysed",
+                stacklevel=1,
+            )
+            answers = None
+        if answers is not None:
+            check_answers(answers, questionnaire, str(args.sessions))
+        tables = study_tables(metrics, answers, questionnaire, method=args.method)
+        written = write_tables(tables, out)
+    emit_warnings(caught, "analyze", out)
+    n_excluded = int((study.excluded["reason"] != "familiarisation").sum())
+    print(
+        f"{len(metrics)} trials analysed, {n_excluded} left out (excluded.csv); wrote "
+        f"metrics.csv, theta_series.csv and {len(written)} table files to {out}"
+    )
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "analyze",
+        help="measures and statistics of recorded sessions",
+        description="Compute every measure of each recorded trial (metrics.csv) and the "
+        "paper's statistics (anova, tukey, reliability tables, stats.md).",
+    )
+    parser.add_argument("sessions", type=Path, help="sessions folder (sub-*/ folders)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    add_method_option(parser)
+    parser.set_defaults(func=run)

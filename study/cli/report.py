@@ -1,0 +1,44 @@
+"""``phri report SESSIONS --out DIR``: the study report (``DIR/index.html``) with every
+figure, the statistics and the tables, from recorded sessions."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from study import __version__
+from study.cli import UsageError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "report",
+        help="write an HTML report (figures, statistics, tables) of recorded sessions",
+        description="Load SESSIONS, compute the paper's measures and statistics, and write "
+        "DIR/index.html with the figures (DIR/figures) and tables (DIR/tables). The page "
+        "opens from the file system: no server, no network.",
+    )
+    parser.add_argument("sessions", type=Path, help="sessions folder (with sub-<id>/ folders)")
+    parser.add_argument("--out", type=Path, required=True, help="report folder to write")
+    parser.add_argument(
+        "--bin-width", type=float, default=0.1, help="time bin of DotAvg / Fig. 6 in s (0.1)"
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from analysis.report import write_report
+
+    if not args.sessions.is_dir():
+        raise UsageError(f"sessions folder {args.sessions} does not exist")
+    if args.bin_width <= 0:
+        raise UsageError(f"--bin-width must be positive, got {args.bin_width}")
+    page = write_report(
+        args.sessions,
+        args.out,
+        bin_width=args.bin_width,
+        generated_by=f"phri-study {__version__} (phri report {args.sessions})",
+    )
+    print(f"report: {page}")
+    print(f"open it with: xdg-open {page}  (or file://{page.resolve()})")
+    return 0

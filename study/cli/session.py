@@ -1,0 +1,108 @@
+"""``phri session run`` / ``phri session resume``: one participant's session, recorded under
+``--sessions`` (default ``sessions/``), with the experimenter console in the terminal."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from study.cli import UsageError
+from study.design import load_design
+from study.runner import SessionStopped, respondent_rng, run_session
+from study.sessions import SessionStore
+
+DEFAULT_SESSIONS = "sessions"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("session", help="run or resume one participant's session")
+    actions = parser.add_subparsers(dest="session_command", metavar="ACTION", required=True)
+
+    run = actions.add_parser("run", help="start a new participant's session")
+    run.add_argument("--protocol", required=True, help="protocol TOML file")
+    run.add_argument("--participant", required=True,
+                     help="pseudonymous id (letters and digits), e.g. P01")
+    run.add_argument("--index", type=int, default=None,
+                     help="participant index for counterbalancing (default: next free)")
+    _common(run)
+    run.set_defaults(func=run_new)
+
+    resume = actions.add_parser("resume", help="continue an unfinished session")
+    resume.add_argument("participant", help="the participant id, e.g. P01")
+    resume.add_argument("--protocol", default=None,
+                        help="protocol TOML file (default: the one the session started with)")
+    _common(resume)
+    resume.set_defaults(func=run_resume)
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--sessions", default=DEFAULT_SESSIONS,
+                        help=f"sessions folder (default: {DEFAULT_SESSIONS})")
+    parser.add_argument("--arm", default="mujoco", help="arm backend (default: mujoco)")
+    parser.add_argument("--human", default="simulated:noisy",
+                        help="simulated:optimal|noisy|biased or real (default: simulated:noisy)")
+    parser.add_argument("--answers", default=None,
+                        help="questionnaire: CSV of typed-up answers (default: asked at the "
+                             "terminal for a real person, modelled for a simulated one)")
+    parser.add_argument("--pace", type=float, default=None,
+                        help="run a simulated arm at PACE x wall-clock speed (1 = real time; "
+                             "default: as fast as possible)")
+    parser.add_argument("--no-console", action="store_true",
+                        help="plain line output instead of the live console")
+
+
+def _respondent(args: argparse.Namespace, design, session):
+    from study.questionnaire.administer import (
+        CsvRespondent,
+        SimulatedRespondent,
+        TerminalRespondent,
+    )
+
+    if args.answers:
+        return CsvRespondent.from_file(args.answers, design.questionnaire,
+                                       session.participant_id)
+    if args.human.startswith("simulated"):
+        return SimulatedRespondent.draw(respondent_rng(session.entropy,
+                                                       session.participant_index))
+    return TerminalRespondent()
+
+
+def _run(args: argparse.Namespace, design, store: SessionStore, session) -> int:
+    from study.console import ExperimenterConsole
+    from study.simulate import make_backends
+
+    backends = make_backends(design, arm=args.arm, human=args.human, pace=args.pace)
+    # The live view needs a terminal; otherwise (or with --no-console) one line per trial.
+    console = ExperimenterConsole(live=False if args.no_console else None)
+    try:
+        outcome = run_session(design, session, backends=backends,
+                              respondent=_respondent(args, design, session), console=console,
+                              store=store)
+    except SessionStopped as error:
+        print(f"session stopped: {error}", file=sys.stderr)
+        return 3
+    print(f"participant {outcome.participant_id}: session complete, {outcome.trials_run} "
+          f"trial(s) run now; data in {outcome.folder}")
+    return 0
+
+
+def run_new(args: argparse.Namespace) -> int:
+    design = load_design(args.protocol)
+    store = SessionStore(Path(args.sessions))
+    session = store.create(args.participant, design=design, participant_index=args.index)
+    return _run(args, design, store, session)
+
+
+def run_resume(args: argparse.Namespace) -> int:
+    store = SessionStore(Path(args.sessions))
+    session = store.open(args.participant)
+    protocol = args.protocol or session.manifest["protocol"]["source"]
+    if not Path(protocol).exists():
+        raise UsageError(f"the session's protocol {protocol} is not there; pass --protocol")
+    design = load_design(protocol)
+    if session.complete:
+        print(f"participant {args.participant}: session already complete")
+        return 0
+    return _run(args, design, store, session)
+

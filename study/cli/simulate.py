@@ -1,0 +1,37 @@
+"""``phri simulate``: a whole synthetic study (simulated participants on the MuJoCo arm)
+through the session runner, in parallel worker processes, with a progress bar."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from study.design import load_design
+from study.simulate import simulate_study
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("simulate", help="run a whole simulated study")
+    parser.add_argument("--protocol", required=True, help="protocol TOML file")
+    parser.add_argument("--participants", type=int, default=None,
+                        help="number of simulated participants (default: the protocol's)")
+    parser.add_argument("--out", required=True, help="sessions folder to record into")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="study seed, combined with the protocol's (default 0)")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--human", default="simulated:noisy",
+                        help="simulated:optimal|noisy|biased (default simulated:noisy)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    design = load_design(args.protocol)
+    participants = design.participants if args.participants is None else args.participants
+    start = time.perf_counter()
+    out = simulate_study(design, participants=participants, out=args.out, seed=args.seed,
+                         jobs=args.jobs, progress=not args.no_progress, human=args.human)
+    elapsed = time.perf_counter() - start
+    print(f"simulated {participants} participants into {out} in {elapsed:.1f} s "
+          f"({args.jobs} job(s))")
+    return 0

@@ -1,0 +1,103 @@
+"""External joint torque from proprioception alone: a generalised-momentum observer.
+
+The same code runs on the MuJoCo arm and on real arms (it needs q, dq and the torque the
+motors apply), so what the learner sees in simulation is what it would see on hardware.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dposv
+
+
+class MomentumObserver:
+    """Generalised-momentum observer (De Luca et al. 2003) on a Pinocchio model.
+
+    With p = M(q) dq the dynamics M ddq + C dq + g + D dq = tau + tau_ext give
+    dp/dt = tau + tau_ext + C^T dq - g - D dq, so the residual
+    ``r = K (p - p(0) - integral(tau + C^T dq - g - D dq + r))`` obeys
+    dr/dt = K (tau_ext - r): a first-order low-pass estimate of tau_ext with bandwidth K
+    (1/s per joint), free of joint accelerations. M includes the model's rotor armature; D
+    is the model's viscous joint damping (``model.damping``), the known part of friction,
+    so it is not mistaken for a push. The object keeps the integral as its only state (the
+    Pinocchio data is scratch space); call :meth:`reset` when the arm (re)starts.
+
+    model: Pinocchio model; q arguments are Pinocchio configurations (nq,) (for arms with
+    continuous joints convert with ``study.robot.scene.to_pin_q``), velocities and torques
+    (nv,); gain: scalar or (nv,) in 1/s.
+    """
+
+    def __init__(self, model: pin.Model, *, gain: float | np.ndarray = 100.0) -> None:
+        gain_array = np.broadcast_to(np.asarray(gain, dtype=float), (model.nv,)).copy()
+        if np.any(gain_array <= 0) or not np.all(np.isfinite(gain_array)):
+            raise ValueError(f"observer gain must be positive and finite, got {gain}")
+        self._model = model
+        self._data = model.createData()
+        self._gain = gain_array
+        self._damping = np.array(model.damping, dtype=float)
+        self._p0 = np.zeros(model.nv)
+        self._integral = np.zeros(model.nv)
+        self._residual = np.zeros(model.nv)
+        self._started = False
+
+    @property
+    def dof(self) -> int:
+        return self._model.nv
+
+    gravity: np.ndarray
+    """g(q) (nv,) at the last updated q: a controller can reuse it (saves one pass)."""
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """Latest external torque estimate (nv,), N m (a copy)."""
+        return self._residual.copy()
+
+    def reset(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """Start observing from state (q, dq): the estimate is zero at this instant."""
+        self._p0 = pin.crba(self._model, self._data, q) @ dq
+        self.gravity = pin.computeGeneralizedGravity(self._model, self._data, q).copy()
+        self._integral = np.zeros(self._model.nv)
+        self._residual = np.zeros(self._model.nv)
+        self._started = True
+
+    def update(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, dt: float) -> np.ndarray:
+        """Advance one sample and return the estimate of tau_ext (nv,), N m.
+
+        q: (nq,) and dq: (nv,) measured state now; tau: (nv,) joint torque the motors applied during
+        the last ``dt`` seconds (commanded torque after saturation, plus gravity
+        compensation if the robot adds it itself). The first call only initialises.
+        """
+        if not self._started:
+            self.reset(q, dq)
+            return self._residual.copy()
+        model, data = self._model, self._data
+        momentum = pin.crba(model, data, q) @ dq
+        coriolis = pin.computeCoriolisMatrix(model, data, q, dq)
+        gravity = pin.computeGeneralizedGravity(model, data, q)
+        self.gravity = gravity.copy()
+        # Rectangle rule with the previous residual: exact for the semi-implicit Euler step
+        # of the simulator up to O(dt) in the change of M over one sample.
+        self._integral += (
+            tau + coriolis.T @ dq - gravity - self._damping * dq + self._residual
+        ) * dt
+        self._residual = self._gain * (momentum - self._p0 - self._integral)
+        return self._residual.copy()
+
+
+def estimate_wrench(jacobian: np.ndarray, tau_ext: np.ndarray, *,
+                    damping: float = 1e-3) -> np.ndarray:
+    """Hand wrench (6,) (force N, torque N m) that explains tau_ext = J^T w best.
+
+    jacobian: (6, nv) hand Jacobian in LOCAL_WORLD_ALIGNED form (world axes, hand origin);
+    damped least squares w = (J J^T + damping^2 I)^-1 J tau_ext, well defined near
+    singularities.
+    """
+    jjt = jacobian @ jacobian.T
+    jjt.flat[::7] += damping**2
+    # LAPACK's Cholesky solve directly: numpy.linalg.solve's overhead dominates at 6 x 6
+    # and this runs every control cycle.
+    _, wrench, info = dposv(jjt, jacobian @ tau_ext)
+    if info != 0:
+        raise ValueError(f"hand Jacobian is rank deficient beyond damping {damping}")
+    return wrench

@@ -1,0 +1,436 @@
+"""Trajectory optimisation for the arm: xi*(theta) = argmin efficiency + theta . Phi (Eq. 2).
+
+The planner every arm trial replans with after each correction, and the implicit derivative
+d Phi(xi*(theta)) / d theta (Eq. 8) that the principled one-at-a-time learner needs.
+
+Decision variables are the waypoints after the fixed start (all but the last for a joint
+goal, including the last for a hand-position goal), bounded by the joint limits. The cost is
+  C(xi) = efficiency(xi) + theta . Phi(xi)
+          + w_table * sum_k max(0, clearance - height_k)^2   (the arm kept above the table)
+          + w_goal * ||p_{N-1} - goal||^2                  (hand-position goal only)
+minimised by projected Newton steps with the exact Hessian (features.py): a warm-started
+replan converges in a few steps, and to the accuracy Eq. 8 needs. L-BFGS-B with analytic
+gradients is available for comparison (``PlannerOptions(method="lbfgsb")``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from study.robot.features import FeatureSet, HandKinematics, efficiency, efficiency_gradient
+from study.robot.scene import Scene, hand_pose
+from study.robot.types import Plan, Trajectory
+
+STUDY_HORIZON = 20.0  # s, the study's T
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Numerical options of ``ArmPlanner`` (all keyword-only at construction).
+
+    clearance: minimum hand height above the table (m; the cup hangs 9 cm below the hand);
+    table_penalty, goal_penalty: weights of the two quadratic penalties; max_iterations:
+    iterations per plan; gradient_tolerance: max-abs projected gradient at which a plan
+    counts as converged; method: "newton" (projected Newton with the exact Hessian, the
+    default) or "lbfgsb" (scipy's L-BFGS-B with the analytic gradient).
+    """
+
+    clearance: float = 0.12
+    table_penalty: float = 200.0
+    goal_penalty: float = 1000.0
+    max_iterations: int = 100
+    gradient_tolerance: float = 1e-8
+    method: str = "newton"
+
+    def __post_init__(self) -> None:
+        if self.method not in ("newton", "lbfgsb"):
+            raise ValueError(f"method must be 'newton' or 'lbfgsb', got {self.method!r}")
+        if self.clearance < 0 or self.table_penalty <= 0 or self.goal_penalty <= 0:
+            raise ValueError("clearance must be >= 0 and the penalty weights positive")
+
+
+class ArmPlanner:
+    """The ``Planner`` of the simulated arm (``study.robot.types.Planner``).
+
+    scene: the robot; start: (dof,) fixed first waypoint; exactly one of goal_q (dof,)
+    (joint goal, the last waypoint is fixed) or goal_position (3,) (the hand's position at
+    the last waypoint, in the world frame); feature_names: the learned features in protocol
+    order (theta follows it); n_waypoints: N; horizon: duration T (s) of every plan;
+    efficiency_weight: the fixed weight of the efficiency term (the study: 1).
+
+    Not thread-safe (it keeps a Pinocchio workspace).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        start: np.ndarray,
+        goal_q: np.ndarray | None = None,
+        goal_position: np.ndarray | None = None,
+        feature_names: Sequence[str] = ("cup", "table"),
+        n_waypoints: int = 20,
+        horizon: float = STUDY_HORIZON,
+        efficiency_weight: float = 1.0,
+        options: PlannerOptions | None = None,
+    ):
+        self.scene = scene
+        self.options = PlannerOptions() if options is None else options
+        self.feature_names = tuple(feature_names)
+        if "efficiency" in self.feature_names:
+            raise ValueError("efficiency has a fixed weight; it cannot be a learned feature")
+        self.feature_set = FeatureSet(scene, self.feature_names)
+        if n_waypoints < 3:
+            raise ValueError(f"n_waypoints must be at least 3, got {n_waypoints}")
+        if not horizon > 0:
+            raise ValueError(f"horizon must be positive, got {horizon}")
+        self.n_waypoints = int(n_waypoints)
+        self.horizon = float(horizon)
+        self.times = np.linspace(0.0, self.horizon, self.n_waypoints)
+        self.efficiency_weight = float(efficiency_weight)
+        self.start = self._check_configuration(start, "start")
+        if (goal_q is None) == (goal_position is None):
+            raise ValueError("give exactly one of goal_q (joint goal) or goal_position")
+        self.goal_q = None if goal_q is None else self._check_configuration(goal_q, "goal_q")
+        if goal_position is not None:
+            goal_position = np.array(goal_position, dtype=float)
+            if goal_position.shape != (3,) or not np.all(np.isfinite(goal_position)):
+                raise ValueError(f"goal_position must be 3 finite numbers, got {goal_position}")
+            if goal_position[2] < scene.table_height + self.options.clearance:
+                raise ValueError(
+                    f"goal_position height {goal_position[2]} m is below the table clearance"
+                )
+        self.goal_position = goal_position
+        dof = scene.dof
+        # free waypoint rows: 1..N-2 (joint goal) or 1..N-1 (position goal)
+        last = self.n_waypoints - 1 if self.goal_q is not None else self.n_waypoints
+        self._rows = np.arange(1, last)
+        lower = np.tile(scene.q_lower, (len(self._rows), 1)).ravel()
+        upper = np.tile(scene.q_upper, (len(self._rows), 1)).ravel()
+        self._lower, self._upper = lower, upper
+        self._bounds = scipy.optimize.Bounds(lower, upper)
+        # efficiency's Hessian is constant: 2 (D^T D) (x) I restricted to the free rows
+        difference = np.diff(np.eye(self.n_waypoints), axis=0)
+        laplacian = (difference.T @ difference)[np.ix_(self._rows, self._rows)]
+        self._efficiency_hessian = (
+            2.0 * self.efficiency_weight * np.kron(laplacian, np.eye(dof))
+        )
+        self._optimum_cache: tuple | None = None
+        self._goal_configuration: np.ndarray | None = None
+
+    # ------------------------------------------------------------------------------------
+    # Planner protocol
+
+    def plan(self, theta: np.ndarray, *, warm_start: Trajectory | None = None) -> Plan:
+        """xi*(theta) for the learned weights theta (F,), warm-started from a trajectory
+        (any number of waypoints: it is resampled at this planner's times)."""
+        theta = self._check_theta(theta)
+        x0 = self._initial_guess(warm_start)
+        if self.options.method == "newton":
+            x, iterations, trace = self._solve_newton(x0, theta)
+        else:
+            x, iterations, trace = self._solve_lbfgsb(x0, theta)
+        cost, gradient = self._objective(x, theta)
+        waypoints = self._waypoints(x)
+        converged = self._projected_gradient_norm(x, gradient) <= self.options.gradient_tolerance
+        return Plan(
+            theta=theta.copy(),
+            trajectory=Trajectory(waypoints=waypoints, times=self.times),
+            features=self.feature_set.evaluate(waypoints),
+            cost=float(cost),
+            converged=bool(converged),
+            iterations=iterations,
+            trace=tuple(trace),
+        )
+
+    def _solve_newton(self, x: np.ndarray, theta: np.ndarray):
+        """Projected Newton with the exact Hessian (Bertsekas 1982): variables at a bound
+        whose gradient pushes outwards are held; the rest take a Levenberg-damped Newton
+        step, projected onto the bounds, with Armijo backtracking. (x, iterations, trace)."""
+        options = self.options
+        damping = 0.0
+        trace = [self._value(x, theta)]
+        for iteration in range(options.max_iterations):
+            hessian, gradient, feature_gradients, value = self._hessian(x, theta)
+            if self._projected_gradient_norm(x, gradient) <= options.gradient_tolerance:
+                # kept for feature_jacobian: the Hessian at this optimum is already paid for
+                self._optimum_cache = (x.copy(), theta.copy(), hessian, gradient,
+                                       feature_gradients)  # fmt: skip
+                return x, iteration, trace
+            free = ~self._active_bounds(x, gradient)
+            h_free = hessian[np.ix_(free, free)]
+            g_free = gradient[free]
+            scale = max(1.0, float(np.max(np.abs(np.diag(h_free)))))
+            accepted = False
+            while not accepted and damping <= 1e8 * scale:
+                try:
+                    factor = scipy.linalg.cho_factor(
+                        h_free + damping * np.eye(h_free.shape[0]), check_finite=False
+                    )
+                except scipy.linalg.LinAlgError:
+                    damping = max(10 * damping, 1e-6 * scale)
+                    continue
+                direction = np.zeros_like(x)
+                direction[free] = -scipy.linalg.cho_solve(factor, g_free, check_finite=False)
+                step = 1.0
+                for _ in range(6):
+                    candidate = np.clip(x + step * direction, self._lower, self._upper)
+                    new_value = self._value(candidate, theta)
+                    predicted = gradient @ (candidate - x)
+                    # below the cost's rounding error the Armijo test is noise: near the
+                    # optimum the quadratic model is trusted (Newton converges quadratically)
+                    if new_value <= value + 1e-4 * predicted or (
+                        abs(predicted) < 1e-13 * max(1.0, abs(value)) and step == 1.0
+                    ):
+                        accepted = True
+                        break
+                    step *= 0.5
+                if not accepted:
+                    damping = max(10 * damping, 1e-6 * scale)
+            if not accepted:  # no descent possible at machine precision
+                return x, iteration, trace
+            x = candidate
+            trace.append(new_value)
+            damping = damping / 10  # a step was accepted: trust the Newton model more
+            if damping < 1e-9 * scale:
+                damping = 0.0
+        return x, options.max_iterations, trace
+
+    def _solve_lbfgsb(self, x0: np.ndarray, theta: np.ndarray):
+        """scipy's L-BFGS-B with the analytic gradient (kept for comparison)."""
+        trace: list[float] = []
+
+        def record(intermediate_result):
+            trace.append(float(intermediate_result.fun))
+
+        result = scipy.optimize.minimize(
+            self._objective, x0, args=(theta,), jac=True, method="L-BFGS-B",
+            bounds=self._bounds, callback=record,
+            options={"maxiter": self.options.max_iterations, "maxcor": 20, "ftol": 1e-15,
+                     "gtol": self.options.gradient_tolerance},
+        )  # fmt: skip
+        return result.x, int(result.nit), trace
+
+    def feature_jacobian(self, plan: Plan) -> np.ndarray:
+        """J[:, i] = d Phi(xi*(theta)) / d theta_i (F, F) by implicit differentiation (Eq. 8).
+
+        At the optimum grad C = 0 on the free variables, so d xi*/d theta = -H^-1 G with H
+        the exact Hessian of C and G[:, i] = d Phi_i / d xi; J = -G^T H^-1 G. Variables at an
+        active joint-limit bound stay there (d xi = 0) and are left out of the system.
+        """
+        x = self._variables(plan.trajectory.waypoints)
+        theta = self._check_theta(plan.theta)
+        cached = self._optimum_cache
+        if cached is not None and np.array_equal(cached[0], x) and np.array_equal(cached[1], theta):
+            hessian, gradient, feature_gradients = cached[2:]  # the solver's last Hessian
+        else:
+            hessian, gradient, feature_gradients, _ = self._hessian(x, theta)
+        free = ~self._active_bounds(x, gradient)
+        h = hessian[np.ix_(free, free)]
+        g = feature_gradients[free]  # (n_free, F)
+        try:
+            solved = scipy.linalg.cho_solve(scipy.linalg.cho_factor(h, check_finite=False), g)
+        except scipy.linalg.LinAlgError:  # not a strict minimum: least-squares answer
+            solved = np.linalg.lstsq(h, g, rcond=None)[0]
+        return -g.T @ solved
+
+    def feature_jacobian_by_replanning(self, plan: Plan, *, step: float = 1e-3) -> np.ndarray:
+        """J by F + 1 warm-started re-solves and forward differences (the lab code's way)."""
+        theta = self._check_theta(plan.theta)
+        base = self.plan(theta, warm_start=plan.trajectory)
+        jacobian = np.empty((len(theta), len(theta)))
+        for i in range(len(theta)):
+            shifted = theta.copy()
+            shifted[i] += step
+            moved = self.plan(shifted, warm_start=base.trajectory)
+            jacobian[:, i] = (moved.features - base.features) / step
+        return jacobian
+
+    # ------------------------------------------------------------------------------------
+    # cost, gradient and Hessian
+
+    def cost_and_gradient(
+        self, waypoints: np.ndarray, theta: np.ndarray
+    ) -> tuple[float, np.ndarray]:
+        """C(xi) and dC/dxi (N, dof) for full waypoints (N, dof) (rows of fixed waypoints
+        are included but not optimised)."""
+        theta = self._check_theta(theta)
+        kin = self.feature_set.kinematics(waypoints)
+        value, gradient, _ = self._cost(waypoints, theta, kin, order=1)
+        return value, gradient
+
+    def _objective(self, x: np.ndarray, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        waypoints = self._waypoints(x)
+        kin = self.feature_set.kinematics(waypoints)
+        value, gradient, _ = self._cost(waypoints, theta, kin, order=1)
+        return value, gradient[self._rows].ravel()
+
+    def _cost(self, waypoints: np.ndarray, theta: np.ndarray, kin: HandKinematics, order: int):
+        """C, and for order >= 1 its gradient (N, dof) and the learned features' gradients
+        (F, N, dof), for order 2 also the per-waypoint Hessian blocks (N, dof, dof) of every
+        term except efficiency (whose Hessian is constant)."""
+        options = self.options
+        value = self.efficiency_weight * efficiency(waypoints)
+        terms = self.feature_set.terms(kin, order)
+        height = kin.position[:, 2] - self.scene.table_height
+        violation = np.maximum(0.0, options.clearance - height)
+        violation[0] = 0.0  # the start is given
+        value += options.table_penalty * np.sum(violation**2)
+        for weight, name in zip(theta, self.feature_names, strict=True):
+            value += weight * terms[name].value.sum()
+        if self.goal_position is not None:
+            error = kin.position[-1] - self.goal_position
+            value += options.goal_penalty * error @ error
+        if order == 0:
+            return float(value), None, None
+        gradient = self.efficiency_weight * efficiency_gradient(waypoints)
+        feature_gradients = np.stack([terms[name].gradient for name in self.feature_names])
+        gradient += np.tensordot(theta, feature_gradients, axes=1)
+        dz = kin.linear[:, 2, :]
+        gradient -= 2 * options.table_penalty * violation[:, None] * dz
+        if self.goal_position is not None:
+            gradient[-1] += 2 * options.goal_penalty * kin.linear[-1].T @ error
+        if order == 1:
+            return float(value), gradient, (None, feature_gradients)
+        blocks = np.zeros((waypoints.shape[0], self.scene.dof, self.scene.dof))
+        for weight, name in zip(theta, self.feature_names, strict=True):
+            blocks += weight * terms[name].hessian
+        position_hessian = kin.position_hessian()
+        active = (violation > 0).astype(float)
+        blocks += 2 * options.table_penalty * (
+            active[:, None, None] * dz[:, :, None] * dz[:, None, :]
+            - violation[:, None, None] * position_hessian[:, 2]
+        )
+        if self.goal_position is not None:
+            jac = kin.linear[-1]
+            blocks[-1] += 2 * options.goal_penalty * (
+                jac.T @ jac + np.einsum("c,cij->ij", error, position_hessian[-1])
+            )
+        return float(value), gradient, (blocks, feature_gradients)
+
+    def _value(self, x: np.ndarray, theta: np.ndarray) -> float:
+        """C at the variables x (kinematics without Jacobians: the line search's cost)."""
+        waypoints = self._waypoints(x)
+        kin = self.feature_set.kinematics(waypoints, jacobians=False)
+        return self._cost(waypoints, theta, kin, order=0)[0]
+
+    def _hessian(self, x: np.ndarray, theta: np.ndarray):
+        """Exact Hessian of C over the free variables (n, n), its gradient (n,), the
+        learned features' gradients (n, F) and C."""
+        waypoints = self._waypoints(x)
+        kin = self.feature_set.kinematics(waypoints)
+        value, gradient, (blocks, feature_gradients) = self._cost(
+            waypoints, theta, kin, order=2
+        )
+        m, dof = len(self._rows), self.scene.dof
+        block_diagonal = np.zeros((m, m, dof, dof))
+        block_diagonal[np.arange(m), np.arange(m)] = blocks[self._rows]
+        hessian = self._efficiency_hessian + block_diagonal.transpose(0, 2, 1, 3).reshape(
+            m * dof, m * dof
+        )
+        g = feature_gradients[:, self._rows].reshape(len(theta), -1).T
+        return hessian, gradient[self._rows].ravel(), g, value
+
+    def hessian(self, waypoints: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """Exact Hessian of C over the free waypoints, (n, n) with n = rows x dof (rows in
+        waypoint order, joints fastest)."""
+        return self._hessian(self._variables(waypoints), self._check_theta(theta))[0]
+
+    # ------------------------------------------------------------------------------------
+    # helpers
+
+    def _active_bounds(self, x: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+        """Variables at a bound whose gradient pushes them into it (n,) bool."""
+        tolerance = 1e-9
+        at_lower = (x <= self._lower + tolerance) & (gradient > 0)
+        at_upper = (x >= self._upper - tolerance) & (gradient < 0)
+        return at_lower | at_upper
+
+    def _projected_gradient_norm(self, x: np.ndarray, gradient: np.ndarray) -> float:
+        projected = x - np.clip(x - gradient, self._lower, self._upper)
+        return float(np.max(np.abs(projected))) if projected.size else 0.0
+
+    def _waypoints(self, x: np.ndarray) -> np.ndarray:
+        waypoints = np.empty((self.n_waypoints, self.scene.dof))
+        waypoints[0] = self.start
+        waypoints[self._rows] = x.reshape(len(self._rows), self.scene.dof)
+        if self.goal_q is not None:
+            waypoints[-1] = self.goal_q
+        return waypoints
+
+    def _variables(self, waypoints: np.ndarray) -> np.ndarray:
+        waypoints = np.asarray(waypoints, dtype=float)
+        if waypoints.shape != (self.n_waypoints, self.scene.dof):
+            raise ValueError(
+                f"expected waypoints of shape {(self.n_waypoints, self.scene.dof)}, "
+                f"got {waypoints.shape}"
+            )
+        return waypoints[self._rows].ravel().copy()
+
+    def _initial_guess(self, warm_start: Trajectory | None) -> np.ndarray:
+        if warm_start is None:
+            goal = self.goal_q if self.goal_q is not None else self.goal_configuration()
+            s = np.linspace(0.0, 1.0, self.n_waypoints)[:, None]
+            waypoints = (1 - s) * self.start + s * goal
+        else:
+            if warm_start.dof != self.scene.dof:
+                raise ValueError(
+                    f"warm start has {warm_start.dof} joints, the robot has {self.scene.dof}"
+                )
+            # resample onto this planner's times (same relative timing)
+            s = (warm_start.times - warm_start.times[0]) / warm_start.duration
+            u = np.linspace(0.0, 1.0, self.n_waypoints)
+            waypoints = np.column_stack(
+                [np.interp(u, s, warm_start.waypoints[:, j]) for j in range(self.scene.dof)]
+            )
+        return np.clip(waypoints[self._rows].ravel(), self._lower, self._upper)
+
+    def goal_configuration(self) -> np.ndarray:
+        """A joint configuration reaching the goal (the joint goal itself, or for a
+        hand-position goal the closest-to-start solution of a bounded least-squares IK
+        that keeps the cup's orientation of the start), (dof,)."""
+        if self.goal_q is not None:
+            return self.goal_q.copy()
+        if self._goal_configuration is not None:
+            return self._goal_configuration.copy()
+        scene = self.scene
+        start_axis = hand_pose(scene, self.start)[1] @ scene.cup_axis
+        data = scene.pin_model.createData()
+
+        def residual(q):
+            position, rotation = hand_pose(scene, q, data)
+            return np.concatenate(
+                [position - self.goal_position, 0.1 * (rotation @ scene.cup_axis - start_axis),
+                 0.01 * (q - self.start)]
+            )  # fmt: skip
+
+        result = scipy.optimize.least_squares(
+            residual, self.start, bounds=(scene.q_lower, scene.q_upper)
+        )
+        self._goal_configuration = result.x
+        return result.x.copy()
+
+    def _check_configuration(self, q: np.ndarray, name: str) -> np.ndarray:
+        q = np.array(q, dtype=float)
+        scene = self.scene
+        if q.shape != (scene.dof,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"{name} must be {scene.dof} finite joint angles, got {q}")
+        outside = (q < scene.q_lower) | (q > scene.q_upper)
+        if outside.any():
+            joints = [scene.joint_names[j] for j in np.flatnonzero(outside)]
+            raise ValueError(f"{name} is outside the joint limits at {joints}")
+        return q
+
+    def _check_theta(self, theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape != (len(self.feature_names),) or not np.all(np.isfinite(theta)):
+            raise ValueError(
+                f"theta must have {len(self.feature_names)} finite weights for "
+                f"{self.feature_names}, got {theta}"
+            )
+        return theta

@@ -1,0 +1,344 @@
+"""The on-disk layout of recorded sessions and the session manifest that makes resume work.
+
+``<root>/participants.tsv`` lists every participant; ``<root>/sub-<id>/`` holds one MCAP per
+trial attempt, ``answers.tsv`` and ``session.json``. Existing data is never overwritten.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import datetime as dt
+import fcntl
+import io
+import json
+import os
+import re
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from study import __version__
+from study.design import Condition, StudyDesign
+from study.questionnaire.items import Questionnaire
+from study.schedule import TrialSlot, schedule_for, schedule_row, trial_plan
+
+SESSION_FORMAT = "phri-session/1"
+MANIFEST_NAME = "session.json"
+ANSWERS_NAME = "answers.tsv"
+PARTICIPANTS_NAME = "participants.tsv"
+PARTICIPANT_COLUMNS = ("participant_id", "participant_index", "date", "schedule_row", "status")
+ANSWER_COLUMNS = ("participant_id", "position", "strategy", "task", "item", "scale", "reverse",
+                  "response", "source", "answered_at")
+# Attempt statuses: "running" is on disk only while a trial runs; a "running" attempt found
+# on resume means the writer died and the file is recovered and marked "incomplete".
+TRIAL_STATUSES = ("running", "complete", "aborted", "incomplete")
+_ID_PATTERN = re.compile(r"^[A-Za-z0-9]{1,32}$")
+
+
+def check_participant_id(participant_id: str) -> str:
+    """Pseudonymous ids are letters and digits only (BIDS ``sub-<label>``), e.g. ``P01``."""
+    if not _ID_PATTERN.match(participant_id):
+        raise ValueError(f"participant id {participant_id!r}: use 1-32 letters and digits "
+                         "(a pseudonym such as P01, never a name)")
+    return participant_id
+
+
+def now_iso() -> str:
+    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` so that ``path`` holds either the old or the new content, never a
+    mix: temp file in the same directory, fsync, os.replace, fsync of the directory."""
+    path = Path(path)
+    fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(temp)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+def _tsv(rows: Sequence[Mapping[str, object]], columns: Sequence[str]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(columns), delimiter="\t",
+                            lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({c: row.get(c, "") for c in columns})
+    return buffer.getvalue()
+
+
+def read_tsv(path: Path) -> list[dict[str, str]]:
+    if not path.exists():
+        return []
+    with path.open(encoding="utf-8", newline="") as handle:
+        return list(csv.DictReader(handle, delimiter="\t"))
+
+
+@dataclass(frozen=True)
+class SessionStore:
+    """A ``sessions/`` directory. Safe for several processes at once (one lock file guards
+    ``participants.tsv``)."""
+
+    root: Path
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "root", Path(self.root))
+
+    @property
+    def participants_path(self) -> Path:
+        return self.root / PARTICIPANTS_NAME
+
+    def participant_dir(self, participant_id: str) -> Path:
+        return self.root / f"sub-{check_participant_id(participant_id)}"
+
+    @contextlib.contextmanager
+    def _locked(self) -> Iterator[None]:
+        self.root.mkdir(parents=True, exist_ok=True)
+        with (self.root / ".participants.lock").open("a") as lock:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(lock.fileno(), fcntl.LOCK_UN)
+
+    def participants(self) -> list[dict[str, str]]:
+        return read_tsv(self.participants_path)
+
+    def next_index(self) -> int:
+        """The next free participant index (0-based): one past the largest in the table."""
+        indices = [int(row["participant_index"]) for row in self.participants()]
+        return max(indices, default=-1) + 1
+
+    def create(self, participant_id: str, *, design: StudyDesign,
+               participant_index: int | None = None,
+               entropy: Sequence[int] | None = None) -> Session:
+        """Register a new participant and write their empty manifest.
+
+        Raises ``FileExistsError`` (and writes nothing) when the id or its folder exists:
+        an existing participant's data is never overwritten; use resume instead.
+        """
+        check_participant_id(participant_id)
+        with self._locked():
+            rows = self.participants()
+            folder = self.participant_dir(participant_id)
+            if any(r["participant_id"] == participant_id for r in rows) or folder.exists():
+                raise FileExistsError(
+                    f"participant {participant_id} already exists in {self.root} "
+                    f"({folder}); refusing to overwrite. Continue with "
+                    f"`phri session resume {participant_id} --sessions {self.root}`")
+            if participant_index is None:
+                participant_index = max((int(r["participant_index"]) for r in rows),
+                                        default=-1) + 1
+            elif any(int(r["participant_index"]) == participant_index for r in rows):
+                raise FileExistsError(
+                    f"participant index {participant_index} is already used in "
+                    f"{self.participants_path}")
+            folder.mkdir(parents=True)
+            session = Session.new(folder, participant_id=participant_id, design=design,
+                                  participant_index=participant_index,
+                                  entropy=tuple(entropy if entropy is not None
+                                                else (design.seed,)))
+            rows.append({"participant_id": participant_id,
+                         "participant_index": participant_index,
+                         "date": dt.date.today().isoformat(),
+                         "schedule_row": schedule_row(design, participant_index),
+                         "status": "in_progress"})
+            atomic_write_text(self.participants_path, _tsv(rows, PARTICIPANT_COLUMNS))
+        return session
+
+    def open(self, participant_id: str) -> Session:
+        """An existing participant's session (for resume); FileNotFoundError otherwise."""
+        folder = self.participant_dir(participant_id)
+        if not (folder / MANIFEST_NAME).exists():
+            raise FileNotFoundError(
+                f"no session for participant {participant_id} in {self.root} "
+                f"({folder / MANIFEST_NAME} missing); start one with `phri session run`")
+        return Session.load(folder)
+
+    def set_status(self, participant_id: str, status: str) -> None:
+        with self._locked():
+            rows = self.participants()
+            for row in rows:
+                if row["participant_id"] == participant_id:
+                    row["status"] = status
+            atomic_write_text(self.participants_path, _tsv(rows, PARTICIPANT_COLUMNS))
+
+
+class Session:
+    """One participant's folder and manifest. Every change is written at once (atomically),
+    so a crash leaves the manifest describing exactly what is on disk."""
+
+    def __init__(self, folder: Path, manifest: dict) -> None:
+        self.folder = Path(folder)
+        self.manifest = manifest
+
+    # ----- creation and loading
+    @classmethod
+    def new(cls, folder: Path, *, participant_id: str, design: StudyDesign,
+            participant_index: int, entropy: tuple[int, ...]) -> Session:
+        order = schedule_for(design, participant_index)
+        manifest = {
+            "format": SESSION_FORMAT,
+            "participant_id": participant_id,
+            "participant_index": participant_index,
+            "schedule_row": schedule_row(design, participant_index),
+            "order": [c.name for c in order],
+            "protocol": {"source": design.source, "name": design.name,
+                         "sha256": design.sha256},
+            "software_version": __version__,
+            "entropy": list(entropy),
+            "created": now_iso(),
+            "updated": now_iso(),
+            "status": "in_progress",
+            "trials": [_slot_entry(slot) for slot in trial_plan(design, participant_index)],
+            "conditions": [{"position": i, "strategy": c.strategy, "task": c.task,
+                            "instructions_shown": False, "questionnaire": "pending"}
+                           for i, c in enumerate(order, start=1)],
+        }
+        session = cls(folder, manifest)
+        session.save()
+        return session
+
+    @classmethod
+    def load(cls, folder: Path) -> Session:
+        path = Path(folder) / MANIFEST_NAME
+        try:
+            manifest = json.loads(path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as error:
+            raise ValueError(f"{path}: manifest is not valid JSON: {error}") from error
+        if manifest.get("format") != SESSION_FORMAT:
+            raise ValueError(f"{path}: format = {manifest.get('format')!r}: expected "
+                             f"{SESSION_FORMAT!r}")
+        return cls(Path(folder), manifest)
+
+    def save(self) -> None:
+        self.manifest["updated"] = now_iso()
+        atomic_write_text(self.folder / MANIFEST_NAME,
+                          json.dumps(self.manifest, indent=2, sort_keys=False) + "\n")
+
+    # ----- what the manifest says
+    @property
+    def participant_id(self) -> str:
+        return self.manifest["participant_id"]
+
+    @property
+    def participant_index(self) -> int:
+        return int(self.manifest["participant_index"])
+
+    @property
+    def entropy(self) -> tuple[int, ...]:
+        return tuple(int(e) for e in self.manifest["entropy"])
+
+    @property
+    def complete(self) -> bool:
+        return self.manifest["status"] == "complete"
+
+    def check_protocol(self, design: StudyDesign) -> None:
+        """Refuse to continue a session with a different protocol than it started with."""
+        recorded = self.manifest["protocol"]["sha256"]
+        if recorded != design.sha256:
+            raise ValueError(
+                f"{self.folder / MANIFEST_NAME}: protocol.sha256 = {recorded!r}: the session "
+                f"was started with another protocol than {design.source} "
+                f"(sha256 {design.sha256}); resume it with the original protocol file")
+
+    def trial_entry(self, index: int) -> dict:
+        return self.manifest["trials"][index]
+
+    def trial_done(self, index: int) -> bool:
+        return self.trial_entry(index)["status"] == "complete"
+
+    def condition_entry(self, position: int) -> dict:
+        return self.manifest["conditions"][position - 1]
+
+    def trial_path(self, file_name: str) -> Path:
+        return self.folder / file_name
+
+    # ----- changes (each saved at once)
+    def start_attempt(self, slot: TrialSlot, *, seed: int) -> tuple[int, Path]:
+        """Register a new attempt of ``slot`` as running; returns (attempt, file path).
+        Never reuses a file name: an attempt's file is never overwritten."""
+        entry = self.trial_entry(slot.index)
+        attempt = len(entry["attempts"]) + 1
+        path = self.trial_path(slot.file_name(attempt))
+        while path.exists():  # a stray file from a crash before the manifest was written
+            attempt += 1
+            path = self.trial_path(slot.file_name(attempt))
+        entry["attempts"].append({"attempt": attempt, "file": path.name, "seed": seed,
+                                  "status": "running", "started": now_iso()})
+        entry["status"] = "running"
+        self.save()
+        return attempt, path
+
+    def finish_attempt(self, index: int, *, status: str, summary: Mapping | None = None,
+                       detail: str = "") -> None:
+        if status not in TRIAL_STATUSES[1:]:
+            raise ValueError(f"attempt status {status!r} must be one of {TRIAL_STATUSES[1:]}")
+        entry = self.trial_entry(index)
+        attempt = entry["attempts"][-1]
+        attempt.update(status=status, ended=now_iso())
+        if summary:
+            attempt["summary"] = dict(summary)
+        if detail:
+            attempt["detail"] = detail
+        entry["status"] = status
+        self.save()
+
+    def running_attempts(self) -> list[tuple[int, dict]]:
+        """(trial index, attempt) whose writer died: status still 'running'."""
+        return [(entry["index"], attempt) for entry in self.manifest["trials"]
+                for attempt in entry["attempts"] if attempt["status"] == "running"]
+
+    def mark_instructions_shown(self, position: int) -> None:
+        self.condition_entry(position)["instructions_shown"] = True
+        self.save()
+
+    def save_answers(self, condition: Condition, position: int, answers: Mapping[str, int], *,
+                     questionnaire: Questionnaire, source: str) -> None:
+        """Append one condition's answers (raw 1-7, not reverse-coded) to ``answers.tsv``
+        (rewritten atomically) and mark the questionnaire answered."""
+        missing = [i for i in questionnaire.item_ids if i not in answers]
+        if missing:
+            raise ValueError(f"answers for {condition} lack items {missing}")
+        path = self.folder / ANSWERS_NAME
+        rows = [r for r in read_tsv(path) if int(r["position"]) != position]
+        stamp = now_iso()
+        for item in questionnaire.items:
+            response = int(answers[item.id])
+            if not questionnaire.scale_min <= response <= questionnaire.scale_max:
+                raise ValueError(f"answer {item.id} = {response} outside "
+                                 f"{questionnaire.scale_min}..{questionnaire.scale_max}")
+            rows.append({"participant_id": self.participant_id, "position": position,
+                         "strategy": condition.strategy, "task": condition.task,
+                         "item": item.id, "scale": item.scale,
+                         "reverse": str(item.reverse).lower(), "response": response,
+                         "source": source, "answered_at": stamp})
+        atomic_write_text(path, _tsv(rows, ANSWER_COLUMNS))
+        entry = self.condition_entry(position)
+        entry["questionnaire"] = "answered"
+        entry["questionnaire_source"] = source
+        self.save()
+
+    def mark_complete(self) -> None:
+        self.manifest["status"] = "complete"
+        self.save()
+
+
+def _slot_entry(slot: TrialSlot) -> dict:
+    return {"index": slot.index, "kind": slot.kind, "strategy": slot.condition.strategy,
+            "task": slot.condition.task, "position": slot.position, "k": slot.k,
+            "status": "pending", "attempts": []}

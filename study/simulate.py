@@ -1,0 +1,278 @@
+"""Simulated sessions and whole simulated studies: the MuJoCo arm, simulated participants
+from the population model and modelled questionnaire answers, through the same runner and
+recorder as a real session. ``simulate_study`` runs participants in parallel processes.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import functools
+import multiprocessing
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from study.design import StudyDesign, TaskDesign, load_design
+from study.recorder import McapRecorder
+from study.runner import SessionBackends, TrialContext, respondent_rng, run_session
+from study.sessions import SessionStore
+
+HUMAN_KINDS = ("optimal", "noisy", "biased")
+ARMS = ("mujoco",)
+
+
+# ----------------------------------------------------------------- the simulated world
+@dataclass
+class _TaskWorld:
+    """What one task needs in one process, built once: the task, a planner factory, the
+    ideal plan (what a simulated person wants) and, when a strategy needs them, the
+    one-at-a-time ranges (calibrated with our planner when the protocol says so)."""
+
+    design: StudyDesign
+    task: TaskDesign
+    task_spec: Any
+    make_planner: Callable[[], Any]
+    desired: Any  # Trajectory
+    _ranges: np.ndarray | None = None
+
+    def ranges(self) -> np.ndarray:
+        """(F,) feature ranges of paper footnote 2 for this task's start and goal."""
+        if self._ranges is None:
+            if self.design.learner.range_source == "given":
+                self._ranges = np.asarray(self.design.learner.ranges, dtype=float)
+            else:
+                from study.robot.calibration import calibrate_ranges, product_grid
+
+                grid = product_grid(len(self.design.learned_features),
+                                    values=self.design.learner.calibration_grid)
+                self._ranges = calibrate_ranges(self.make_planner(), weight_grid=grid)
+        return self._ranges
+
+
+@functools.lru_cache(maxsize=4)
+def _scene(robot: str):
+    from study.robot.scene import load_scene
+
+    return load_scene(robot)
+
+
+def _planner_factory(design: StudyDesign, task: TaskDesign) -> Callable[[], Any]:
+    from study.robot.planner import ArmPlanner, PlannerOptions
+
+    scene = _scene(design.robot.name)
+    goal = ({"goal_position": task.goal_position} if task.goal_position is not None
+            else {"goal_q": task.goal})
+    options = PlannerOptions(max_iterations=max(design.planner.max_iterations, 1))
+    return functools.partial(
+        ArmPlanner, scene, start=task.start, feature_names=design.learned_features,
+        n_waypoints=design.planner.waypoints, horizon=design.planner.horizon,
+        efficiency_weight=design.fixed_weights.get("efficiency", 1.0), options=options,
+        **goal)
+
+
+_WORLDS: dict[tuple[str, str], _TaskWorld] = {}
+
+
+def _task_world(design: StudyDesign, task_name: str) -> _TaskWorld:
+    key = (design.sha256, task_name)
+    if key not in _WORLDS:
+        task = design.tasks[task_name]
+        make_planner = _planner_factory(design, task)
+        desired = make_planner().plan(task.theta_star).trajectory
+        _WORLDS[key] = _TaskWorld(design=design, task=task,
+                                  task_spec=_task_spec(design, task),
+                                  make_planner=make_planner, desired=desired)
+    return _WORLDS[key]
+
+
+def _task_spec(design: StudyDesign, task: TaskDesign):
+    """The arm issue's TaskSpec for a protocol task (the protocol's numbers win)."""
+    from study.robot.tasks import TaskSpec
+
+    return TaskSpec(name=task.name, robot=design.robot.name,
+                    feature_names=design.learned_features, theta0=task.theta0,
+                    theta_star=task.theta_star, start=task.start, goal_q=task.goal,
+                    goal_position=task.goal_position, n_waypoints=design.planner.waypoints,
+                    horizon=design.planner.horizon, description=task.description)
+
+
+class PacedArm:
+    """An arm wrapper that keeps a simulation at ``pace`` x wall-clock speed (a demo, or a
+    test that must catch a trial in the middle)."""
+
+    def __init__(self, arm: Any, *, pace: float) -> None:
+        self._arm = arm
+        self._period = arm.capabilities.control_period / pace
+        self._next = time.perf_counter()
+
+    def wait_for_next_cycle(self):
+        self._next += self._period
+        delay = self._next - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        return self._arm.wait_for_next_cycle()
+
+    def __getattr__(self, name: str):
+        return getattr(self._arm, name)
+
+
+def _human_kind(human: str) -> str:
+    kind = human.removeprefix("simulated:") if human.startswith("simulated") else None
+    if kind in ("simulated", ""):
+        kind = "noisy"
+    if kind not in HUMAN_KINDS:
+        raise ValueError(f"--human {human!r}: expected simulated:<kind> with kind one of "
+                         f"{', '.join(HUMAN_KINDS)} (a real person needs a real arm backend)")
+    return kind
+
+
+def make_backends(design: StudyDesign, *, arm: str = "mujoco", human: str = "simulated:noisy",
+                  pace: float | None = None) -> SessionBackends:
+    """The parts of a simulated session: MuJoCo arm, simulated person of ``human``'s kind
+    with this participant's population-drawn parameters, the protocol's learner, the arm
+    planner and the MCAP recorder. ``pace``: simulated seconds per wall second (None: as
+    fast as possible)."""
+    if arm not in ARMS:
+        raise ValueError(f"--arm {arm!r}: this toolkit drives {', '.join(ARMS)} here "
+                         "(hardware backends are selected by their own adapters)")
+    kind = _human_kind(human)
+    if pace is not None and not pace > 0:
+        raise ValueError(f"--pace must be positive, got {pace}")
+    scene = _scene(design.robot.name)
+
+    def run(ctx: TrialContext, sink: Any, should_abort: Callable[[], bool]) -> Any:
+        from study.arms.mujoco_arm import MuJoCoArm
+        from study.humans.population import PopulationModel
+        from study.humans.simulated import make_simulated_human, parameters_for_kind
+        from study.robot.control import ControlLimits
+        from study.robot.interaction import InteractionConfig
+        from study.robot.learners import make_learner
+        from study.trial import TrialSpec, run_trial
+
+        world = _task_world(design, ctx.condition.task)
+        task = ctx.task
+        # All-at-once never normalises: ranges are calibrated only for the strategies that do.
+        needs_ranges = ctx.condition.strategy != "all_at_once"
+        learner_config = design.learner_config(ranges=world.ranges() if needs_ranges
+                                               else None)
+        person = PopulationModel().draw(ctx.participant_rng())
+        if kind != "noisy":  # the population's noise is the noisy kind's; others zero it
+            person = parameters_for_kind(kind, base=person)
+        rng = ctx.rng()
+        limits = ControlLimits(torque_limits=design.safety.max_joint_torque,
+                               velocity_limits=design.safety.max_joint_speed,
+                               force_limit=design.safety.max_interaction_force)
+        backend = MuJoCoArm(scene, q0=task.start, limits=limits,
+                            watchdog_timeout=design.safety.watchdog_timeout)
+        arm_backend = backend if pace is None else PacedArm(backend, pace=pace)
+        spec = TrialSpec(
+            task=world.task_spec, strategy=ctx.condition.strategy, seed=ctx.seed,
+            interaction=InteractionConfig(
+                thresholds=design.interaction.torque_thresholds,
+                admittance_gain=design.interaction.admittance_gain,
+                window=design.interaction.deformation_window),
+            learner_config=learner_config,
+            control_rate=design.robot.control_rate_hz,
+            recording_rate=design.robot.recording_rate_hz,
+            update_rate=design.interaction.update_rate_hz,
+            horizon=design.planner.horizon,
+        )
+        try:
+            return run_trial(
+                spec, arm=arm_backend,
+                human=make_simulated_human(kind, scene, world.desired, rng=rng, params=person),
+                learner=make_learner(ctx.condition.strategy, learner_config),
+                planner=world.make_planner(), sink=sink, should_abort=should_abort)
+        finally:
+            backend.close()
+
+    def recorder(path: Path, info: Any) -> McapRecorder:
+        return McapRecorder(path, info)
+
+    return SessionBackends(run_trial=run, make_recorder=recorder,
+                           joint_names=tuple(scene.joint_names),
+                           sample_period=1.0 / design.robot.recording_rate_hz)
+
+
+# ----------------------------------------------------------------- whole studies
+def participant_id(index: int) -> str:
+    return f"P{index + 1:02d}"
+
+
+def simulate_participant(protocol: str, out: str, index: int, seed: int, *,
+                         human: str = "simulated:noisy", progress_queue: Any = None
+                         ) -> dict[str, object]:
+    """One simulated participant's whole session (a worker process's job). An existing,
+    unfinished session of the same study and seed is resumed; a finished one is kept."""
+    design = load_design(protocol)
+    store = SessionStore(Path(out))
+    pid = participant_id(index)
+    entropy = (design.seed, seed)
+    if (store.participant_dir(pid) / "session.json").exists():
+        session = store.open(pid)
+        if session.entropy != entropy:
+            raise ValueError(f"{session.folder}: recorded with entropy {list(session.entropy)}"
+                             f", not {list(entropy)} (protocol seed, --seed); use another --out")
+        if session.complete:
+            return {"participant": pid, "trials_run": 0, "complete": True}
+    else:
+        session = store.create(pid, design=design, participant_index=index, entropy=entropy)
+    from study.questionnaire.administer import SimulatedRespondent
+
+    respondent = SimulatedRespondent.draw(respondent_rng(entropy, index))
+
+    def done(slot, summary) -> None:
+        if progress_queue is not None:
+            progress_queue.put((pid, slot.index))
+
+    outcome = run_session(design, session, backends=make_backends(design, human=human),
+                          respondent=respondent, store=store, on_trial_done=done)
+    return {"participant": pid, "trials_run": outcome.trials_run, "complete": outcome.complete}
+
+
+def simulate_study(design: StudyDesign, *, participants: int, out: str | Path, seed: int,
+                   jobs: int = 1, progress: bool = True, human: str = "simulated:noisy") -> Path:
+    """A whole synthetic study: ``participants`` simulated sessions (P01, P02, ...) recorded
+    under ``out``, ``jobs`` at a time in worker processes. The same protocol, seed and number
+    of participants give the same recorded numbers. Returns ``out``."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from study.schedule import trial_plan
+
+    if participants < 1:
+        raise ValueError(f"participants must be at least 1, got {participants}")
+    if jobs < 1:
+        raise ValueError(f"jobs must be at least 1, got {jobs}")
+    _human_kind(human)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    total = sum(len(trial_plan(design, i)) for i in range(participants))
+    context = multiprocessing.get_context("spawn")  # no fork of a threaded parent
+    with context.Manager() as manager:
+        queue = manager.Queue()
+        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs,
+                                                    mp_context=context) as pool:
+            futures = [pool.submit(simulate_participant, design.source, str(out), index, seed,
+                                   human=human, progress_queue=queue)
+                       for index in range(participants)]
+            columns = ("[progress.description]{task.description}", BarColumn(),
+                       MofNCompleteColumn(), TimeElapsedColumn())
+            with Progress(*columns, disable=not progress, transient=False) as bar:
+                task = bar.add_task(f"simulating {participants} participants", total=total)
+                pending = set(futures)
+                while pending:
+                    finished, pending = concurrent.futures.wait(pending, timeout=0.2)
+                    while not queue.empty():
+                        queue.get()
+                        bar.advance(task)
+                    for future in finished:
+                        future.result()  # re-raise a worker's error here
+                bar.update(task, completed=total)
+    return out
+
+
+

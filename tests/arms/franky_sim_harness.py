@@ -1,0 +1,162 @@
+"""franky-sim (a MuJoCo FR3 speaking the libfranka protocol) in a child process, for tests.
+
+The child serves 127.0.0.1:1337 only. A test pushes the simulated arm by writing a hand
+wrench into shared memory; the child copies it into ``data.xfrc_applied`` before every
+physics step and publishes the simulator's ground truth (time, q, hand point) back.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from multiprocessing import shared_memory
+
+import numpy as np
+
+HOST = "127.0.0.1"
+PORT = 1337  # libfranka's fixed command port
+# Panda / FR3 TCP: 0.1034 m along the hand body's z (franky-sim's F_T_EE, Panda hand_tcp)
+TCP_OFFSET = (0.0, 0.0, 0.1034)
+
+# shared-memory layout (float64 slots)
+_WRENCH = slice(0, 6)  # in: force, torque (world frame, at the TCP), N and N m
+_SIM_TIME = 6  # out: simulator time, s
+_Q = slice(7, 14)  # out: joint angles, rad
+_TCP = slice(14, 17)  # out: TCP position in the world, m
+_ALIVE = 17  # out: steps taken
+_SLOTS = 18
+
+
+@dataclass
+class FrankySim:
+    """Handle on a running franky-sim child process (see :func:`franky_sim_process`)."""
+
+    process: subprocess.Popen
+    memory: shared_memory.SharedMemory
+
+    @property
+    def _slots(self) -> np.ndarray:
+        return np.ndarray((_SLOTS,), dtype=np.float64, buffer=self.memory.buf)
+
+    def push(self, wrench: np.ndarray) -> None:
+        """Apply ``wrench`` (6,) (world frame, at the TCP) from the next physics step on."""
+        self._slots[_WRENCH] = np.asarray(wrench, dtype=float)
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._slots[_Q].copy()
+
+    @property
+    def tcp(self) -> np.ndarray:
+        return self._slots[_TCP].copy()
+
+    @property
+    def sim_time(self) -> float:
+        return float(self._slots[_SIM_TIME])
+
+    def kill(self) -> None:
+        """Pull the cable: the simulator vanishes without a goodbye."""
+        self.process.kill()
+        self.process.wait(timeout=10)
+
+
+def port_in_use(host: str = HOST, port: int = PORT) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.settimeout(0.2)
+        return probe.connect_ex((host, port)) == 0
+
+
+@contextlib.contextmanager
+def franky_sim_process(initial_q: np.ndarray, *, timeout: float = 60.0) -> Iterator[FrankySim]:
+    """Start franky-sim at ``initial_q`` (7,) rad on 127.0.0.1:1337 and stop it afterwards."""
+    if port_in_use():
+        raise RuntimeError(f"{HOST}:{PORT} is already in use (another franky-sim running?)")
+    memory = shared_memory.SharedMemory(create=True, size=8 * _SLOTS)
+    np.ndarray((_SLOTS,), dtype=np.float64, buffer=memory.buf)[:] = 0.0
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    q_text = ",".join(repr(float(v)) for v in initial_q)
+    process = subprocess.Popen(
+        [sys.executable, __file__, memory.name, q_text],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+    )  # fmt: skip
+    sim = FrankySim(process=process, memory=memory)
+    try:
+        deadline = time.monotonic() + timeout
+        while not port_in_use():
+            if process.poll() is not None:
+                raise RuntimeError(f"franky-sim exited early:\n{process.stdout.read()}")
+            if time.monotonic() > deadline:
+                raise RuntimeError("franky-sim did not start listening in time")
+            time.sleep(0.1)
+        yield sim
+    finally:
+        if process.poll() is None:
+            process.terminate()
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        if process.stdout is not None:
+            process.stdout.close()
+        memory.close()
+        memory.unlink()
+
+
+def _serve(memory_name: str, q_text: str) -> None:
+    import signal
+
+    import franky_sim
+    import mujoco
+    from franky_sim.mujoco_simulator import MujocoSimulator
+
+    memory = shared_memory.SharedMemory(name=memory_name)
+    # the parent owns the block; stop this process's tracker from unlinking it at exit
+    with contextlib.suppress(Exception):
+        from multiprocessing import resource_tracker
+
+        resource_tracker.unregister(memory._name, "shared_memory")
+    slots = np.ndarray((_SLOTS,), dtype=np.float64, buffer=memory.buf)
+    initial_q = tuple(float(v) for v in q_text.split(","))
+    offset = np.array(TCP_OFFSET)
+
+    with MujocoSimulator(enable_visualization=False) as sim:
+        robot = sim.add_robot(initial_q=initial_q)
+        state = {"hand": None}
+
+        def before_step(simulator: MujocoSimulator) -> None:
+            model, data = simulator.model, simulator.data
+            if state["hand"] is None:
+                state["hand"] = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "robot0_hand")
+            hand = state["hand"]
+            tcp = data.xpos[hand] + data.xmat[hand].reshape(3, 3) @ offset
+            force, torque = slots[0:3].copy(), slots[3:6].copy()
+            # xfrc_applied acts at the body's centre of mass: move the moment there
+            data.xfrc_applied[hand, :3] = force
+            data.xfrc_applied[hand, 3:] = torque + np.cross(tcp - data.xipos[hand], force)
+
+        def after_step(simulator: MujocoSimulator) -> None:
+            data = simulator.data
+            hand = state["hand"]
+            slots[_SIM_TIME] = data.time
+            slots[_Q] = [data.qpos[a] for a in robot._qpos_addrs]
+            slots[_TCP] = data.xpos[hand] + data.xmat[hand].reshape(3, 3) @ offset
+            slots[_ALIVE] += 1
+
+        sim.register_pre_step_callback(before_step)
+        sim.register_post_step_callback(after_step)
+        with franky_sim.SimulationServer(sim, hostname_candidates=[HOST]) as server:
+            signal.signal(signal.SIGTERM, lambda *_: setattr(server, "running", False))
+            print(f"franky-sim serving {robot.hostname}", flush=True)
+            server.run_forever(realtime=True)
+    memory.close()
+
+
+if __name__ == "__main__":
+    _serve(sys.argv[1], sys.argv[2])

@@ -1,0 +1,112 @@
+"""``phri analyze`` on sessions recorded by the real runner and recorder (scripted trials)."""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.load import load_sessions
+from analysis.metrics import measures_frame
+from study.cli import main
+from study.design import load_design
+from study.questionnaire.administer import SimulatedRespondent
+from study.recorder import McapRecorder
+from study.robot.types import Trajectory, WeightUpdate
+from study.runner import SessionBackends, run_session
+from study.sessions import SessionStore
+
+PROTOCOL = Path(__file__).resolve().parents[2] / "protocol" / "hri2018.toml"
+
+
+def scripted_trial(ctx, sink, should_abort):
+    """20 samples at 10 Hz, a seeded push and update every 4th sample, seeded features."""
+    rng = ctx.rng()
+    theta = ctx.task.theta0.copy()
+    sink.plan(0.0, Trajectory(np.zeros((3, 7)), np.array([0.0, 1.0, 2.0])), theta)
+    gain = 0.5 if ctx.condition.strategy == "one_at_a_time" else 0.2
+    for i in range(20):
+        t = 0.1 * i
+        tau = np.zeros(7)
+        sink.joint_state(t, np.zeros(7), np.zeros(7), np.zeros(7))
+        if i % 4 == 3:
+            tau[0] = rng.uniform(8, 12)
+            after = np.clip(
+                theta + gain * (ctx.task.theta_star - theta) + rng.normal(0, 0.1, 2), -1, 1
+            )
+            sink.update(
+                t,
+                WeightUpdate(
+                    time=t,
+                    strategy=ctx.condition.strategy,
+                    theta_before=theta,
+                    theta_after=after,
+                    delta_phi=after - theta,
+                ),
+            )
+            theta = after
+        sink.interaction(t, np.zeros(6), tau, tau)
+        sink.theta(t, theta)
+    sink.trial_end(
+        2.0,
+        status="complete",
+        phi_executed=rng.normal(2, 0.3, 2),
+        phi_final_plan=rng.normal(2, 0.3, 2),
+        phi_ideal=np.array([2.0, 2.0]),
+    )
+
+
+@pytest.fixture(scope="module")
+def sessions(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sessions")
+    design = load_design(PROTOCOL)
+    store = SessionStore(root)
+    backends = SessionBackends(
+        run_trial=scripted_trial,
+        make_recorder=lambda path, info: McapRecorder(path, info, start_time_ns=10**18),
+        joint_names=tuple(f"j{i}" for i in range(1, 8)),
+        sample_period=0.1,
+    )
+    for index in range(4):
+        session = store.create(f"P{index + 1:02d}", design=design, participant_index=index)
+        run_session(
+            design,
+            session,
+            backends=backends,
+            respondent=SimulatedRespondent.draw(np.random.default_rng(index)),
+            store=store,
+        )
+    return root
+
+
+def test_analyze_writes_metrics_and_tables(sessions, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["analyze", str(sessions), "--out", str(out)]) == 0
+    metrics = pd.read_csv(out / "metrics.csv")
+    assert len(metrics) == 4 * 8
+    study = load_sessions(sessions)
+    expected = measures_frame(study.trial_logs)
+    pd.testing.assert_frame_equal(metrics, expected, check_dtype=False)
+    assert {"DotFinal", "PathLength_cup", "TableAway", "IactForce"} <= set(metrics.columns)
+    # 5 pushes of 8-12 Nm on one joint, 0.1 s each.
+    np.testing.assert_allclose(metrics["InteractionTime"], 0.5)
+    anova = pd.read_csv(out / "anova.csv")
+    # 32 trials - 4 cells - 3 participant blocks.
+    assert (anova.loc[anova.measure == "DotFinal", "df2"] == 25).all()
+    scales = set(study.questionnaire.scales)
+    assert scales <= set(anova["measure"])
+    assert (anova.loc[anova.measure.isin(scales), "df2"] == 16 - 4 - 3).all()
+    # InteractionTime is constant here: skipped, not an undefined F.
+    assert "InteractionTime" not in set(anova["measure"])
+    series = pd.read_csv(out / "theta_series.csv")
+    means = series.groupby(["participant", "strategy", "task", "trial"])["dot"].mean()
+    keyed = metrics.set_index(["participant", "strategy", "task", "trial"])["DotAvg"]
+    np.testing.assert_allclose(means.loc[keyed.index], keyed)
+    for name in ("tukey.csv", "reliability.csv", "stats.md", "excluded.csv", "anova.tex"):
+        assert (out / name).is_file()
+    assert "32 trials analysed" in capsys.readouterr().out
+
+
+def test_analyze_missing_folder(tmp_path, capsys):
+    assert main(["analyze", str(tmp_path / "none"), "--out", str(tmp_path / "o")]) == 2
+    assert "no sessions folder" in capsys.readouterr().err

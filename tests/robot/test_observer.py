@@ -1,0 +1,90 @@
+"""The momentum observer against the truth: J^T w of a wrench pushed onto the MuJoCo arm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from study.arms.base import ImpedanceCommand
+from study.arms.mujoco_arm import MuJoCoArm
+from study.robot.control import TrackingGains
+from study.robot.observer import MomentumObserver, estimate_wrench
+from study.robot.scene import load_scene
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load_scene("panda")
+
+
+def _true_torque(scene, q, wrench):
+    data = scene.pin_model.createData()
+    jacobian = pin.computeFrameJacobian(scene.pin_model, data, q, scene.hand_frame,
+                                        pin.LOCAL_WORLD_ALIGNED)
+    return jacobian.T @ wrench
+
+
+def _run(scene, wrench_at, seconds, *, moving=True):
+    """Track a moving set-point while a wrench (a function of time) pushes the hand; returns
+    per-step (time, estimate, truth)."""
+    arm = MuJoCoArm(scene)
+    gains = TrackingGains.for_robot("panda", 7, scene.torque_limits)
+    home = np.array(scene.home)
+    out = []
+    for k in range(int(seconds * 1000)):
+        t = k * 1e-3
+        amplitude = 0.25 if moving else 0.0
+        direction = np.array([1.0, 0.6, 0.0, 0.8, 0.0, 0.5, 1.0])
+        q_des = home + amplitude * np.sin(np.pi * t) * direction
+        dq_des = amplitude * np.pi * np.cos(np.pi * t) * direction
+        arm.command_impedance(ImpedanceCommand(q_des, dq_des, gains.stiffness, gains.damping,
+                                               np.zeros(7)))
+        arm.apply_hand_wrench(wrench_at(t))
+        state = arm.wait_for_next_cycle()
+        assert not state.stopped
+        out.append((state.time, state.tau_ext, _true_torque(scene, state.q, wrench_at(t))))
+    return out
+
+
+def test_no_contact_estimate_is_near_zero_while_tracking(scene):
+    samples = _run(scene, lambda t: np.zeros(6), 2.0)
+    worst = max(np.abs(est).max() for _, est, _ in samples)
+    # far below the smallest interaction threshold (1 N m): motion alone never looks like a push
+    assert worst < 0.1
+
+
+def test_estimate_matches_applied_wrench_torque(scene):
+    wrench = np.array([8.0, -5.0, -20.0, 0.4, 0.6, -0.2])
+    samples = _run(scene, lambda t: wrench if t >= 0.5 else np.zeros(6), 2.0)
+    settled = [(est, true) for time, est, true in samples if time > 0.6]
+    errors = np.array([np.abs(est - true).max() for est, true in settled])
+    scale = max(np.abs(true).max() for _, true in settled)
+    assert scale > 5.0  # the push is substantial
+    assert errors.max() < 0.05 * scale
+    # before the push the estimate is zero; the first-order response reaches 63 % at 1/K s
+    at_tau = next(est for time, est, true in samples if abs(time - 0.511) < 5e-4)
+    true_now = next(true for time, est, true in samples if abs(time - 0.511) < 5e-4)
+    assert 0.4 < np.dot(at_tau, true_now) / np.dot(true_now, true_now) < 0.85
+
+
+def test_wrench_estimate_recovers_hand_wrench(scene):
+    wrench = np.array([0.0, 10.0, -15.0, 0.3, 0.0, 0.0])
+    arm = MuJoCoArm(scene)
+    arm.apply_hand_wrench(wrench)
+    for _ in range(800):
+        state = arm.wait_for_next_cycle()  # no command: the arm holds itself
+    np.testing.assert_allclose(state.ee_wrench, wrench, atol=0.25)
+
+
+def test_observer_rejects_bad_gain(scene):
+    with pytest.raises(ValueError, match="gain"):
+        MomentumObserver(scene.pin_model, gain=0.0)
+
+
+def test_estimate_wrench_inverts_jacobian_transpose():
+    rng = np.random.default_rng(3)
+    jacobian = rng.standard_normal((6, 7))
+    wrench = rng.standard_normal(6)
+    np.testing.assert_allclose(estimate_wrench(jacobian, jacobian.T @ wrench, damping=1e-6),
+                               wrench, atol=1e-8)

@@ -1,0 +1,195 @@
+"""The arm planner: optimality, exact Hessian, implicit d Phi / d theta, warm starts, limits."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from study.robot.features import hand_kinematics
+from study.robot.planner import ArmPlanner, PlannerOptions
+from study.robot.scene import load_scene
+from study.robot.tasks import default_tasks
+
+PANDA = load_scene("panda")
+TASKS = default_tasks("panda")
+TIGHT = PlannerOptions(gradient_tolerance=1e-11)
+
+
+def _planner(task="one_feature", *, n=10, scene=PANDA, options=TIGHT):
+    spec = TASKS[task]
+    return ArmPlanner(
+        scene, start=spec.start, goal_q=spec.goal_q, goal_position=spec.goal_position,
+        n_waypoints=n, options=options,
+    )  # fmt: skip
+
+
+def _free_gradient(planner, plan):
+    _, gradient = planner.cost_and_gradient(plan.trajectory.waypoints, plan.theta)
+    rows = np.arange(1, planner.n_waypoints - (planner.goal_position is None))
+    waypoints = plan.trajectory.waypoints[rows]
+    at_bound = (waypoints <= PANDA.q_lower + 1e-9) | (waypoints >= PANDA.q_upper - 1e-9)
+    return gradient[rows][~at_bound]
+
+
+def _central_jacobian(planner, plan, step=1e-4):
+    jacobian = np.empty((2, 2))
+    for i in range(2):
+        e = np.zeros(2)
+        e[i] = step
+        up = planner.plan(plan.theta + e, warm_start=plan.trajectory)
+        down = planner.plan(plan.theta - e, warm_start=plan.trajectory)
+        assert up.converged and down.converged
+        jacobian[:, i] = (up.features - down.features) / (2 * step)
+    return jacobian
+
+
+@pytest.mark.parametrize("task", ["one_feature", "two_feature"])
+@pytest.mark.parametrize("theta", [(0.0, 1.0), (0.7, 0.4), (-0.5, -0.3)])
+def test_plan_is_a_stationary_point_within_the_limits(task, theta):
+    planner = _planner(task)
+    plan = planner.plan(np.array(theta))
+    assert plan.converged
+    assert np.abs(_free_gradient(planner, plan)).max() < 1e-8
+    waypoints = plan.trajectory.waypoints
+    np.testing.assert_array_equal(waypoints[0], TASKS[task].start)
+    assert np.all(waypoints >= PANDA.q_lower) and np.all(waypoints <= PANDA.q_upper)
+    heights = hand_kinematics(PANDA, waypoints, jacobians=False).position[:, 2]
+    # the squared hinge lets the hand sink at most gradient / (2 w) below the clearance
+    assert heights[1:].min() > planner.options.clearance - 0.005
+    if planner.goal_position is not None:
+        end = hand_kinematics(PANDA, waypoints[-1:], jacobians=False).position[0]
+        assert np.linalg.norm(end - planner.goal_position) < 0.005
+    np.testing.assert_allclose(plan.trajectory.times, np.linspace(0, 20.0, 10))
+    assert all(b <= a + 1e-12 for a, b in zip(plan.trace, plan.trace[1:], strict=False))
+    assert plan.cost == pytest.approx(plan.trace[-1])
+    np.testing.assert_allclose(plan.features, planner.feature_set.evaluate(waypoints))
+
+
+def test_zero_weights_and_a_joint_goal_give_the_straight_line():
+    planner = _planner("one_feature")
+    plan = planner.plan(np.zeros(2))
+    spec = TASKS["one_feature"]
+    s = np.linspace(0, 1, 10)[:, None]
+    # the straight line stays above the clearance here, so it is the efficiency optimum
+    np.testing.assert_allclose(plan.trajectory.waypoints, spec.start + s * (spec.goal_q - spec.start),
+                               atol=1e-9)  # fmt: skip
+
+
+@pytest.mark.parametrize("task", ["one_feature", "two_feature"])
+def test_planner_hessian_matches_finite_differences(task):
+    planner = _planner(task, n=5)
+    rng = np.random.default_rng(4)
+    waypoints = planner.plan(np.array([0.3, 0.8])).trajectory.waypoints.copy()
+    waypoints[1:] += rng.normal(0, 0.05, waypoints[1:].shape)  # off the optimum
+    theta = np.array([0.3, 0.8])
+    hessian = planner.hessian(waypoints, theta)
+    rows = np.arange(1, 5 if planner.goal_position is not None else 4)
+    heights = hand_kinematics(PANDA, waypoints, jacobians=False).position[rows, 2]
+    assert np.any(heights < planner.options.clearance)  # the table hinge is part of the test
+    step = 1e-6
+    numeric = np.empty_like(hessian)
+    for column, (row, joint) in enumerate(np.ndindex(len(rows), PANDA.dof)):
+        plus, minus = waypoints.copy(), waypoints.copy()
+        plus[rows[row], joint] += step
+        minus[rows[row], joint] -= step
+        g_plus = planner.cost_and_gradient(plus, theta)[1][rows].ravel()
+        g_minus = planner.cost_and_gradient(minus, theta)[1][rows].ravel()
+        numeric[:, column] = (g_plus - g_minus) / (2 * step)
+    np.testing.assert_allclose(hessian, numeric, atol=2e-5 * np.abs(numeric).max())
+    np.testing.assert_allclose(hessian, hessian.T, atol=1e-9)
+
+
+@pytest.mark.parametrize("task", ["one_feature", "two_feature"])
+def test_implicit_jacobian_matches_replanning_and_a_refined_reference(task):
+    planner = _planner(task)
+    plan = planner.plan(np.array([0.4, 0.6]))
+    implicit = planner.feature_jacobian(plan)
+    reference = _central_jacobian(planner, plan)
+    scale = np.abs(reference).max()
+    np.testing.assert_allclose(implicit, reference, atol=1e-5 * scale)
+    # F + 1 forward-difference re-solves carry an O(step) error
+    replanned = planner.feature_jacobian_by_replanning(plan, step=1e-3)
+    np.testing.assert_allclose(implicit, replanned, atol=5e-3 * scale)
+    finer = planner.feature_jacobian_by_replanning(plan, step=1e-5)
+    assert np.abs(finer - implicit).max() < np.abs(replanned - implicit).max()
+    # dPhi_i / dtheta_i <= 0: raising a weight never raises its feature at a minimum
+    assert np.all(np.diag(implicit) < 0)
+
+
+def test_implicit_jacobian_without_the_solver_cache_and_at_active_joint_limits():
+    # tighten joint 2's upper limit below where the unconstrained plan goes
+    free_plan = _planner("one_feature").plan(np.array([0.2, 0.9]))
+    peak = free_plan.trajectory.waypoints[:, 1].max()
+    upper = PANDA.q_upper.copy()
+    upper[1] = peak - 0.05
+    assert TASKS["one_feature"].start[1] < upper[1] and TASKS["one_feature"].goal_q[1] < upper[1]
+    scene = dataclasses.replace(PANDA, q_upper=upper)
+    planner = _planner("one_feature", scene=scene)
+    plan = planner.plan(np.array([0.2, 0.9]))
+    assert plan.converged
+    assert np.sum(np.isclose(plan.trajectory.waypoints[:, 1], upper[1])) >= 1
+    reference = _central_jacobian(planner, plan)
+    planner.plan(np.array([0.0, 0.0]))  # overwrite the cached optimum
+    implicit = planner.feature_jacobian(plan)
+    np.testing.assert_allclose(implicit, reference, atol=1e-5 * np.abs(reference).max())
+
+
+def test_warm_start_needs_fewer_iterations_and_finds_the_same_plan():
+    planner = _planner("two_feature", n=20, options=PlannerOptions())
+    previous = planner.plan(np.array([0.2, 0.3]))
+    theta = np.array([0.35, 0.45])  # a correction's update (alpha = 2, |dPhi| ~ 0.1)
+    cold = planner.plan(theta)
+    warm = planner.plan(theta, warm_start=previous.trajectory)
+    assert warm.converged and cold.converged
+    assert warm.iterations < cold.iterations
+    np.testing.assert_allclose(warm.features, cold.features, atol=1e-6)
+    # a warm start with another resolution is resampled
+    coarse = previous.trajectory.with_waypoints(previous.trajectory.waypoints)
+    resampled = _planner("two_feature", n=12, options=PlannerOptions()).plan(
+        theta, warm_start=coarse
+    )
+    assert resampled.converged and resampled.trajectory.n_waypoints == 12
+
+
+def test_lbfgsb_reaches_the_same_optimum_as_newton():
+    theta = np.array([0.5, 0.5])
+    newton = _planner("one_feature", n=6).plan(theta)
+    lbfgsb = _planner(
+        "one_feature", n=6, options=PlannerOptions(method="lbfgsb", max_iterations=3000,
+                                                   gradient_tolerance=1e-7)
+    ).plan(theta)  # fmt: skip
+    np.testing.assert_allclose(lbfgsb.features, newton.features, atol=1e-4)
+    assert newton.cost <= lbfgsb.cost + 1e-9
+
+
+def test_jaco_plans_with_continuous_joints():
+    jaco = load_scene("jaco")
+    spec = default_tasks("jaco")["two_feature"]
+    planner = spec.planner(jaco)
+    plan = planner.plan(spec.theta_star)
+    assert plan.converged
+    end = hand_kinematics(jaco, plan.trajectory.waypoints[-1:], jacobians=False).position[0]
+    assert np.linalg.norm(end - spec.goal_position) < 0.005
+    implicit = planner.feature_jacobian(plan)
+    assert implicit.shape == (2, 2) and np.all(np.diag(implicit) < 0)
+
+
+def test_bad_input_is_rejected_with_a_clear_message():
+    spec = TASKS["one_feature"]
+    with pytest.raises(ValueError, match="exactly one of goal_q"):
+        ArmPlanner(PANDA, start=spec.start, goal_q=spec.goal_q, goal_position=(0.4, 0, 0.3))
+    outside = spec.start.copy()
+    outside[3] = 0.5
+    with pytest.raises(ValueError, match="panda_joint4"):
+        ArmPlanner(PANDA, start=outside, goal_q=spec.goal_q)
+    with pytest.raises(ValueError, match="below the table clearance"):
+        ArmPlanner(PANDA, start=spec.start, goal_position=(0.4, 0.2, 0.05))
+    planner = _planner()
+    with pytest.raises(ValueError, match="2 finite weights"):
+        planner.plan(np.zeros(3))
+    with pytest.raises(ValueError, match="fixed weight"):
+        ArmPlanner(PANDA, start=spec.start, goal_q=spec.goal_q, feature_names=("efficiency",))
+    with pytest.raises(ValueError, match="method"):
+        PlannerOptions(method="sqp")
