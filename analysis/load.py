@@ -11,20 +11,20 @@ import json
 import math
 import re
 import warnings
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.records import Channel, Message, Metadata, Schema
 from mcap_ros2.decoder import DecoderFactory
 
 from analysis.trial_log import TrialLog
 from study.design import load_design
 from study.questionnaire.items import Questionnaire
 from study.recorder import (
+    METADATA_RECOVERY,
     METADATA_RESULT,
     METADATA_TRIAL,
     STATUS_ABORTED,
@@ -43,6 +43,7 @@ from study.recorder import (
     TOPIC_WRENCH,
     TrialInfo,
     is_marked_incomplete,
+    salvage_records,
 )
 from study.robot.types import Trajectory, WeightUpdate
 
@@ -76,6 +77,9 @@ class TrialRecording:
     updates: (t, WeightUpdate); plans: (t, Trajectory, theta (F,));
     corrections: (t, index, delta_q (dof,), corrected Trajectory);
     events: t, kind, detail. Frames not requested with ``series`` are empty.
+    metadata: the "trial" metadata record; metadata_records: every metadata record by name
+    ("trial", "trial_result", and "recovery" in a ``recover_copy``); abort_reason: why an
+    aborted trial stopped.
     """
 
     path: Path
@@ -93,6 +97,7 @@ class TrialRecording:
     plans: list[tuple[float, Trajectory, np.ndarray]] = field(default_factory=list)
     corrections: list[tuple[float, int, np.ndarray, Trajectory]] = field(default_factory=list)
     abort_reason: str = ""
+    metadata_records: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -119,34 +124,6 @@ class LoadedStudy:
 
 
 # -- one file --------------------------------------------------------------------------------
-
-
-def _scan(path: Path) -> tuple[list[object], bool, str | None]:
-    """Every record of ``path`` in file order up to a torn tail: (records, finished, error).
-
-    The stream reader works without the summary a killed writer never wrote. Chunks are
-    opened here with their CRC checked, so a half-written or zero-filled chunk is dropped
-    rather than decoded into wrong numbers (and the outer stream needs no running CRC).
-    """
-    records: list[object] = []
-    finished, error = False, None
-    with open(path, "rb") as file:
-        iterator: Iterator[object] = StreamReader(file, emit_chunks=True).records
-        while True:
-            try:
-                record = next(iterator)
-                if isinstance(record, Chunk):
-                    records.extend(breakup_chunk(record, validate_crc=True))
-                    continue
-            except StopIteration:
-                break
-            except Exception as exc:  # a truncated or torn record ends the salvage
-                error = f"{type(exc).__name__}: {exc}"
-                break
-            if isinstance(record, Footer):
-                finished = True
-            records.append(record)
-    return records, finished and error is None, error  # the closing magic counts too
 
 
 def _seconds(ns: int, start_ns: int) -> float:
@@ -176,7 +153,7 @@ def read_recording(path: str | Path, *, series: Iterable[str] = SERIES) -> Trial
         raise ValueError(f"unknown series {sorted(unknown)}; choose from {list(_SERIES_TOPICS)}")
     topics = set(_LOG_TOPICS).union(*(_SERIES_TOPICS[s] for s in wanted))
     try:
-        records, finished, error = _scan(path)
+        records, finished, error = salvage_records(path)
     except OSError as exc:
         raise ValueError(f"{path}: cannot read: {exc}") from exc
     if error is not None and not records:
@@ -247,7 +224,8 @@ def read_recording(path: str | Path, *, series: Iterable[str] = SERIES) -> Trial
         recorded_status = STATUS_ABORTED if finished else STATUS_INCOMPLETE
         phis = [np.full(f, np.nan)] * 3
         duration = _seconds(max((m.log_time for m in messages), default=start_ns), start_ns)
-    complete = finished and not is_marked_incomplete(path)
+    recovered = metadata.get(METADATA_RECOVERY)
+    complete = finished and not is_marked_incomplete(path) and recovered is None
     status = recorded_status if complete else STATUS_INCOMPLETE
     abort_reason = ""
     if status == STATUS_ABORTED:
@@ -311,7 +289,8 @@ def read_recording(path: str | Path, *, series: Iterable[str] = SERIES) -> Trial
             for c in [json.loads(m.data)]]
     return TrialRecording(path=path, info=info, metadata=meta, status=status,
                           complete=complete, salvage_error=error, log=log, updates=updates,
-                          events=events, abort_reason=abort_reason, **frames)
+                          events=events, abort_reason=abort_reason,
+                          metadata_records=metadata, **frames)
 
 
 def read_trial(path: str | Path) -> TrialLog:
@@ -386,15 +365,26 @@ def read_answers(folder: Path) -> pd.DataFrame:
     return wide[["participant", "strategy", "task", *items]]
 
 
-def load_sessions(path: str | Path, *, series: Iterable[str] = ("theta",)) -> LoadedStudy:
+def load_sessions(path: str | Path, *, series: Iterable[str] = (),
+                  protocol: str | Path | None = None) -> LoadedStudy:
     """Every recording under ``path`` (a sessions folder with ``sub-<id>/`` folders, or one
     participant's folder). Familiarisation trials are left out of ``trial_logs`` (reason
     'familiarisation'); incomplete, aborted, unreadable and duplicate recordings are left out
-    with a ``warnings.warn`` naming each file; all of them are listed in ``excluded``."""
+    with a ``warnings.warn`` naming each file; all of them are listed in ``excluded``.
+
+    series: time series to collect as long frames, any of "theta", "interaction",
+    "joint_states" (decoding them costs time; the trial logs never need them).
+    protocol: the protocol TOML whose questionnaire scores the answers; by default the one
+    each session manifest names (found relative to the working directory or the sessions
+    folder, and only if its SHA-256 matches the recorded one).
+    """
     root = Path(path)
     if not root.is_dir():
         raise FileNotFoundError(f"no sessions folder at {root}")
     series = tuple(series)
+    unknown = set(series) - set(SERIES)
+    if unknown:
+        raise ValueError(f"unknown series {sorted(unknown)}; choose from {list(SERIES)}")
     folders = sorted((p for p in root.glob("sub-*") if p.is_dir()),
                      key=lambda p: _natural_key(p.name))
     if not folders and any(root.glob("*.mcap")):
@@ -430,6 +420,9 @@ def load_sessions(path: str | Path, *, series: Iterable[str] = ("theta",)) -> Lo
                 why = "the writer did not finish the file"
                 if is_marked_incomplete(file):
                     why = f"marked incomplete ({why})"
+                if METADATA_RECOVERY in recording.metadata_records:
+                    source = recording.metadata_records[METADATA_RECOVERY].get("source", "?")
+                    why = f"recovered copy of {source} (its writer did not finish)"
                 reason = f"incomplete: {why}"
             elif recording.status == STATUS_ABORTED:
                 reason = f"aborted: {recording.abort_reason or 'no reason recorded'}"
@@ -458,9 +451,19 @@ def load_sessions(path: str | Path, *, series: Iterable[str] = ("theta",)) -> Lo
     answer_frame = (pd.concat([a for a in answers if len(a)], ignore_index=True)
                     if any(len(a) for a in answers)
                     else pd.DataFrame(columns=["participant", "strategy", "task"]))
+    if protocol is not None:
+        design = load_design(protocol)
+        recorded = {m.get("protocol", {}).get("sha256") for _, m in manifests} - {None}
+        if recorded - {design.sha256}:
+            warnings.warn(f"{protocol}: SHA-256 {design.sha256[:12]}... differs from the one "
+                          f"recorded in the session manifests ({sorted(recorded)})",
+                          stacklevel=2)
+        questionnaire = design.questionnaire
+    else:
+        questionnaire = _questionnaire(manifests)
     return LoadedStudy(
         trial_logs=logs, trials=trials, answers=answer_frame, excluded=excluded,
-        questionnaire=_questionnaire(manifests),
+        questionnaire=questionnaire,
         series={name: (pd.concat(parts, ignore_index=True) if parts else pd.DataFrame())
                 for name, parts in frames.items()},
     )

@@ -514,6 +514,7 @@ def write_report(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         loaded = load_sessions(sessions)
+        analysis = analyse_study(loaded, bin_width=bin_width)
     notes = [str(w.message) for w in caught]
     for caught_warning in caught:  # still shown on the terminal, as the loader meant them
         warnings.warn_explicit(
@@ -522,7 +523,6 @@ def write_report(
             caught_warning.filename,
             caught_warning.lineno,
         )
-    analysis = analyse_study(loaded, bin_width=bin_width)
     figures = dict(write_paper_figures(study_frames(analysis), out / "figures"))
     figures.update(extra_figures or {})
     table_dir = out / "tables"

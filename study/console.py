@@ -29,18 +29,24 @@ HELP = f"[{KEY_PAUSE}] pause/continue   [{KEY_ABORT}] abort trial"
 
 
 class KeyReader:
-    """Non-blocking single-key reads from a TTY (cbreak mode, restored on close). On
-    anything that is not a TTY (pipes, CI, worker processes) every read returns nothing."""
+    """Non-blocking single-key reads from a TTY. The terminal is in cbreak mode only between
+    ``start`` and ``stop`` (during a trial), so questionnaire prompts keep normal line
+    editing. On anything that is not a TTY (pipes, CI, worker processes) reads return ''."""
 
     def __init__(self, stream: IO[str] | None = None) -> None:
         self.stream = sys.stdin if stream is None else stream
-        self._saved = None
-        self.active = False
+        self._saved: list | None = None
         try:
-            self.active = self.stream.isatty()
+            self.is_tty = self.stream.isatty()
         except (AttributeError, ValueError):
-            self.active = False
-        if self.active:
+            self.is_tty = False
+
+    @property
+    def active(self) -> bool:
+        return self._saved is not None
+
+    def start(self) -> None:
+        if self.is_tty and self._saved is None:
             import termios
             import tty
 
@@ -48,8 +54,15 @@ class KeyReader:
             self._saved = termios.tcgetattr(fd)
             tty.setcbreak(fd)
 
+    def stop(self) -> None:
+        if self._saved is not None:
+            import termios
+
+            termios.tcsetattr(self.stream.fileno(), termios.TCSADRAIN, self._saved)
+            self._saved = None
+
     def read(self) -> str:
-        """All keys typed since the last call ('' if none)."""
+        """All keys typed since the last call ('' if none or not started)."""
         if not self.active:
             return ""
         keys = []
@@ -62,11 +75,7 @@ class KeyReader:
         return "".join(keys)
 
     def close(self) -> None:
-        if self.active and self._saved is not None:
-            import termios
-
-            termios.tcsetattr(self.stream.fileno(), termios.TCSADRAIN, self._saved)
-        self.active = False
+        self.stop()
 
 
 class ExperimenterConsole:
@@ -129,6 +138,7 @@ class ExperimenterConsole:
         self.paused = False
         self.abort_requested = False
         self.last_event = ""
+        self.keys.start()
         if self.use_live:
             self._live = Live(self._render(), console=self.console, auto_refresh=False,
                               transient=True)
@@ -138,6 +148,7 @@ class ExperimenterConsole:
 
     def end_trial(self, status: str, *, counts_as_done: bool) -> None:
         self._stop_live()
+        self.keys.stop()
         if counts_as_done:
             self.done_trials += 1
         theta = ", ".join(f"{n}={v:+.2f}" for n, v in zip(self.feature_names, self.weights,

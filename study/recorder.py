@@ -9,12 +9,14 @@ import math
 import os
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_ros2 import __version__ as _mcap_ros2_version
@@ -29,6 +31,7 @@ from study.robot.types import Trajectory, WeightUpdate
 FORMAT = "phri-study-trial/1"
 METADATA_TRIAL = "trial"
 METADATA_RESULT = "trial_result"
+METADATA_RECOVERY = "recovery"  # only in copies written by recover_copy
 INCOMPLETE_SUFFIX = ".incomplete"
 
 TOPIC_JOINT_STATES = "/joint_states"
@@ -662,3 +665,73 @@ def _fsync_dir(folder: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def salvage_records(path: str | os.PathLike[str]) -> tuple[list[Any], bool, str | None]:
+    """Every record of ``path`` in file order up to a torn tail: (records, finished, error).
+
+    The stream reader works without the summary a killed writer never wrote. Chunks are
+    opened here with their CRC checked, so a half-written or zero-filled chunk is dropped
+    rather than decoded into wrong numbers (and the outer stream needs no running CRC).
+    """
+    records: list[Any] = []
+    finished, error = False, None
+    with open(path, "rb") as file:
+        iterator: Iterator[Any] = StreamReader(file, emit_chunks=True).records
+        while True:
+            try:
+                record = next(iterator)
+                if isinstance(record, Chunk):
+                    records.extend(breakup_chunk(record, validate_crc=True))
+                    continue
+            except StopIteration:
+                break
+            except Exception as exc:  # a truncated or torn record ends the salvage
+                error = f"{type(exc).__name__}: {exc}"
+                break
+            if isinstance(record, Footer):
+                finished = True
+            records.append(record)
+    return records, finished and error is None, error  # the closing magic counts too
+
+
+def recover_copy(path: str | os.PathLike[str], target: str | os.PathLike[str]) -> Path:
+    """Write what ``salvage_records`` finds in ``path`` as a new, finished MCAP at ``target``
+    (refused if it exists) so tools that need a summary (``ros2 bag``, rosbags) open it.
+
+    The copy has every salvaged schema, channel, message and metadata record plus a
+    ``"recovery"`` metadata record (source file, why reading stopped); ``analysis.load``
+    reports such a copy as incomplete. ``path`` itself is only read.
+    """
+    records, finished, error = salvage_records(path)
+    target = Path(target)
+    with McapRecorder._open_exclusive(target) as stream:
+        writer = McapWriter(stream, compression=CompressionType.ZSTD)
+        header = next((r for r in records if isinstance(r, Header)), None)
+        writer.start(profile=header.profile if header else "ros2",
+                     library=f"phri-study/{study.__version__} recover_copy")
+        schema_ids: dict[int, int] = {}
+        channel_ids: dict[int, int] = {}
+        for record in records:
+            if isinstance(record, Schema) and record.id not in schema_ids:
+                schema_ids[record.id] = writer.register_schema(record.name, record.encoding,
+                                                               record.data)
+            elif isinstance(record, Channel) and record.id not in channel_ids:
+                channel_ids[record.id] = writer.register_channel(
+                    topic=record.topic, message_encoding=record.message_encoding,
+                    schema_id=schema_ids.get(record.schema_id, 0),
+                    metadata=dict(record.metadata))
+            elif isinstance(record, Message) and record.channel_id in channel_ids:
+                writer.add_message(channel_id=channel_ids[record.channel_id],
+                                   log_time=record.log_time, publish_time=record.publish_time,
+                                   data=record.data, sequence=record.sequence)
+            elif isinstance(record, Metadata):
+                writer.add_metadata(record.name, dict(record.metadata))
+        writer.add_metadata(METADATA_RECOVERY, {
+            "source": Path(path).name, "source_finished": str(finished).lower(),
+            "salvage_error": error or ""})
+        writer.finish()
+        stream.flush()
+        os.fsync(stream.fileno())
+    _fsync_dir(target.parent)
+    return target

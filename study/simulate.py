@@ -204,8 +204,8 @@ def participant_id(index: int) -> str:
 
 
 def simulate_participant(protocol: str, out: str, index: int, seed: int, *,
-                         human: str = "simulated:noisy", progress_queue: Any = None
-                         ) -> dict[str, object]:
+                         human: str = "simulated:noisy", progress_queue: Any = None,
+                         max_attempts: int = 5) -> dict[str, object]:
     """One simulated participant's whole session (a worker process's job). An existing,
     unfinished session of the same study and seed is resumed; a finished one is kept."""
     design = load_design(protocol)
@@ -230,15 +230,19 @@ def simulate_participant(protocol: str, out: str, index: int, seed: int, *,
             progress_queue.put((pid, slot.index))
 
     outcome = run_session(design, session, backends=make_backends(design, human=human),
-                          respondent=respondent, store=store, on_trial_done=done)
+                          respondent=respondent, store=store, on_trial_done=done,
+                          max_attempts=max_attempts)
     return {"participant": pid, "trials_run": outcome.trials_run, "complete": outcome.complete}
 
 
 def simulate_study(design: StudyDesign, *, participants: int, out: str | Path, seed: int,
-                   jobs: int = 1, progress: bool = True, human: str = "simulated:noisy") -> Path:
+                   jobs: int = 1, progress: bool = True, human: str = "simulated:noisy",
+                   max_attempts: int = 5) -> Path:
     """A whole synthetic study: ``participants`` simulated sessions (P01, P02, ...) recorded
     under ``out``, ``jobs`` at a time in worker processes. The same protocol, seed and number
-    of participants give the same recorded numbers. Returns ``out``."""
+    of participants give the same recorded numbers. A simulated trial stopped by a safety
+    limit is recorded as aborted and repeated, at most ``max_attempts`` times in a row.
+    Returns ``out``."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     from study.schedule import trial_plan
@@ -257,7 +261,8 @@ def simulate_study(design: StudyDesign, *, participants: int, out: str | Path, s
         with concurrent.futures.ProcessPoolExecutor(max_workers=jobs,
                                                     mp_context=context) as pool:
             futures = [pool.submit(simulate_participant, design.source, str(out), index, seed,
-                                   human=human, progress_queue=queue)
+                                   human=human, progress_queue=queue,
+                                   max_attempts=max_attempts)
                        for index in range(participants)]
             columns = ("[progress.description]{task.description}", BarColumn(),
                        MofNCompleteColumn(), TimeElapsedColumn())

@@ -181,9 +181,7 @@ def type3_contrasts(design: Design, effect: str) -> np.ndarray:
     _, grid = cell_grid(design.levels)
     members = effect.split(":")
     rows = []
-    choices = [
-        range(1, len(design.levels[f])) if f in members else [None] for f in design.factors
-    ]
+    choices = [range(1, len(design.levels[f])) if f in members else [None] for f in design.factors]
     for combo in itertools.product(*choices):
         vector = np.ones(1)
         for f, j in zip(design.factors, combo, strict=True):

@@ -82,6 +82,11 @@ def _run(args: argparse.Namespace, design, store: SessionStore, session) -> int:
     except SessionStopped as error:
         print(f"session stopped: {error}", file=sys.stderr)
         return 3
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the current trial is recorded as aborted; continue with "
+              f"`phri session resume {session.participant_id} --sessions {store.root}`",
+              file=sys.stderr)
+        return 130
     print(f"participant {outcome.participant_id}: session complete, {outcome.trials_run} "
           f"trial(s) run now; data in {outcome.folder}")
     return 0

@@ -66,7 +66,7 @@ class PersonParameters:
     bias: float = 0.0
     reaction_delay: float = 0.2
     decision_period: float = 0.01
-    horizontal_weight: float = 0.25
+    horizontal_weight: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("force_gain", "torque_gain", "max_force", "max_torque", "noise_force",
@@ -107,11 +107,13 @@ class SimulatedHuman:
     """A participant who wants the arm on ``desired`` (their xi_H* = argmin theta* . Phi).
 
     At every decision (``decision_period``) they compare the arm's hand with where their
-    desired trajectory has it at time t: position error e (m) and cup-axis error (rotation
-    vector w taking the cup's axis onto the desired one). Once either error exceeds its
-    margin for ``reaction_delay`` s they push with force clip(force_gain e) and torque
-    clip(torque_gain w), plus their noise and bias, until both errors are below half the
-    margins for ``reaction_delay`` s. Between decisions the push is held.
+    desired trajectory has it at time t, in the terms they were told the robot knows: the
+    hand's position error e (m; mostly its height, see ``horizontal_weight``) and how much
+    more the cup is tilted than on their trajectory (rad). Once either exceeds its margin
+    for ``reaction_delay`` s they push with force clip(force_gain e) and a torque
+    clip(torque_gain x excess tilt) that turns the cup towards upright, plus their noise
+    and bias, until both are below half the margins for ``reaction_delay`` s. Between
+    decisions the push is held.
 
     scene: for the hand pose of the desired trajectory; desired: the person's optimal
     trajectory on the trial clock; params: who they are; rng: their randomness.
@@ -155,15 +157,20 @@ class SimulatedHuman:
         k = min(max(k, 0), len(self._desired_position) - 1)
         return self._desired_position[k], self._desired_axis[k]
 
-    def errors(self, t: float, state: ArmState) -> tuple[np.ndarray, np.ndarray]:
-        """(position error (3,) m, cup-axis rotation vector (3,) rad) at time t."""
+    def errors(self, t: float, state: ArmState) -> tuple[np.ndarray, float, np.ndarray]:
+        """What the person sees wrong at time t: (position error (3,) m, horizontal parts
+        scaled by horizontal_weight; excess tilt (rad) of the cup over the tilt of their
+        desired trajectory, positive when too tilted; unit axis (3,) that rotates the cup
+        towards upright)."""
         desired_position, desired_axis = self.desired_pose(t)
         axis = state.ee_rotation @ self.scene.cup_axis
-        cross = np.cross(axis, desired_axis)
-        sine = math.sqrt(float(cross @ cross))
-        angle = math.atan2(sine, float(axis @ desired_axis))
-        rotation = cross * (angle / sine) if sine > 1e-12 else np.zeros(3)
-        return desired_position - state.ee_position, rotation
+        error = (desired_position - state.ee_position) * self._axis_weights
+        tilt = math.acos(min(1.0, max(-1.0, float(axis[2]))))
+        desired_tilt = math.acos(min(1.0, max(-1.0, float(desired_axis[2]))))
+        towards_upright = np.array([axis[1], -axis[0], 0.0])  # axis x e_z
+        norm = math.hypot(axis[0], axis[1])
+        towards_upright = towards_upright / norm if norm > 1e-9 else np.zeros(3)
+        return error, tilt - desired_tilt, towards_upright
 
     def act(self, t: float, state: ArmState, plan: Trajectory) -> np.ndarray:
         if t < self._next_decision:
@@ -171,10 +178,9 @@ class SimulatedHuman:
         p = self.params
         self._next_decision = t + p.decision_period - 1e-9
         self._advance_noise()
-        position_error, rotation_error = self.errors(t, state)
-        position_error = position_error * self._axis_weights
+        position_error, excess_tilt, towards_upright = self.errors(t, state)
         distance = math.sqrt(float(position_error @ position_error))
-        tilt = math.sqrt(float(rotation_error @ rotation_error))
+        tilt = abs(excess_tilt)
         if self._pushing:
             wants_switch = distance < 0.5 * p.position_margin and tilt < 0.5 * p.tilt_margin
         else:
@@ -191,7 +197,7 @@ class SimulatedHuman:
             self._wrench = np.zeros(6)
             return self._wrench
         force = _clip_norm(p.force_gain * position_error, p.max_force)
-        torque = _clip_norm(p.torque_gain * rotation_error, p.max_torque)
+        torque = _clip_norm(p.torque_gain * excess_tilt * towards_upright, p.max_torque)
         if p.bias > 0 and force[2] < 0:
             # Pushing down on the hand from the person's side: the push's line of action is
             # offset towards the person, so it also tilts the cup away from them.

@@ -43,7 +43,7 @@ class PlannerOptions:
     clearance: float = 0.12
     table_penalty: float = 200.0
     goal_penalty: float = 1000.0
-    max_iterations: int = 100
+    max_iterations: int = 200
     gradient_tolerance: float = 1e-8
     method: str = "newton"
 
@@ -149,9 +149,10 @@ class ArmPlanner:
         )
 
     def _solve_newton(self, x: np.ndarray, theta: np.ndarray):
-        """Projected Newton with the exact Hessian (Bertsekas 1982): variables at a bound
-        whose gradient pushes outwards are held; the rest take a Levenberg-damped Newton
-        step, projected onto the bounds, with Armijo backtracking. (x, iterations, trace)."""
+        """Projected Newton with the exact Hessian (Bertsekas 1982): variables at (or
+        within eps of) a bound that the gradient pushes into are moved onto it; the rest
+        take a Levenberg-damped Newton step; the step is projected onto the bounds, with
+        Armijo backtracking along the projection arc. (x, iterations, trace)."""
         options = self.options
         damping = 0.0
         trace = [self._value(x, theta)]
@@ -162,10 +163,20 @@ class ArmPlanner:
                 self._optimum_cache = (x.copy(), theta.copy(), hessian, gradient,
                                        feature_gradients)  # fmt: skip
                 return x, iteration, trace
-            free = ~self._active_bounds(x, gradient)
+            # epsilon-active set (Bertsekas): variables within eps of a bound that the
+            # gradient pushes into it take a scaled gradient step (the projection puts them
+            # on the bound); the others a Newton step. Without the eps a variable next to
+            # its bound is clipped every iteration and the steps shrink to nothing.
+            eps = min(1e-3, self._projected_gradient_norm(x, gradient))
+            held = ((x <= self._lower + eps) & (gradient > 0)) | (
+                (x >= self._upper - eps) & (gradient < 0)
+            )
+            free = ~held
             h_free = hessian[np.ix_(free, free)]
             g_free = gradient[free]
-            scale = max(1.0, float(np.max(np.abs(np.diag(h_free)))))
+            diagonal = np.diag(hessian)
+            scale = max(1.0, float(np.max(np.abs(diagonal))))
+            held_step = -gradient[held] / np.maximum(diagonal[held], 1e-3 * scale)
             accepted = False
             while not accepted and damping <= 1e8 * scale:
                 try:
@@ -177,6 +188,7 @@ class ArmPlanner:
                     continue
                 direction = np.zeros_like(x)
                 direction[free] = -scipy.linalg.cho_solve(factor, g_free, check_finite=False)
+                direction[held] = held_step
                 step = 1.0
                 for _ in range(6):
                     candidate = np.clip(x + step * direction, self._lower, self._upper)

@@ -6,15 +6,15 @@ fit them). Engineer-facing defaults; the protocol TOML copies them.
 
 Every task carries the cup to a place on the table (hand 0.13 m above it, so the cup's
 bottom is 4 cm above the table top; the planner's clearance is 0.12 m):
-- familiarisation: from a "shelf" pose (hand at (0.25, -0.5, 0.55) m, cup upright) to a place
-  at (0.5, 0.3, 0.13) m. Panda: the goal is an upright inverse-kinematics solution on another
+- familiarisation: from a "shelf" pose (hand at (0.25, -0.5, 0.55) m, JACO (0.22, -0.45,
+  0.5) m, cup upright) to a place at (0.5, 0.3, 0.13) m. Panda: the goal is an upright inverse-kinematics solution on another
   wrist branch, so the default (theta0) trajectory swings the cup to about 31 degrees tilt
   mid-task while theta* = (cup 1, table 0) keeps it within 2 degrees ("the robot did not
   initially care about tilting the cup mid-task", paper 4.6). JACO: its 6 joints leave no
   such branch, so its familiarisation starts with the cup tilted by 34 degrees instead.
 - one_feature (Task 1): from a hand-over pose near the participant (hand at
-  (0.42, -0.45, 0.45) m, 0.33 m from them, cup upright) to a joint goal at (0.45, 0.42,
-  0.13) m. theta0 = (0, 0) is the straight joint-space line, visibly too high (mean hand
+  (0.42, -0.45, 0.45) m, JACO (0.40, -0.46, 0.38) m, within 0.4 m of them, cup upright) to a
+  joint goal at (0.45, 0.42, 0.13) m. theta0 = (0, 0) is the straight joint-space line, visibly too high (mean hand
   height about 0.29 m); theta* = (cup 0, table 1) drops to the 0.12 m clearance at once.
 - two_feature (Task 2): the same hand-over position with the cup tilted by about 34 degrees
   (Panda joint 6, JACO joint 5 turned by 0.6 rad, the analogue of the study's joint 7 at 200
@@ -141,15 +141,19 @@ _POSES = {
         "tilt_joint": 5,
     },
     "jaco": {
-        "shelf": (-0.445, 3.934, 3.12, 3.141, 0.825, 0.0),
+        "shelf": (-0.435, 3.726, 2.646, 3.142, 1.081, 0.0),
         "shelf_place": (-2.094, 4.0, 1.927, 3.142, 2.073, 0.0),
-        "handover": (-0.734, 4.077, 3.107, 3.141, 0.977, 0.0),
+        "handover": (-0.7, 4.027, 2.813, 3.142, 1.215, 0.0),
         "place": (-2.305, 4.081, 2.102, 3.142, 1.979, 0.0),
         "tilt_joint": 4,
     },
 }
 TILT = 0.6  # rad added to the tilt joint for a tilted cup (about 34 degrees)
-PLACE_POSITION = (0.45, 0.42, 0.13)
+PLACE_POSITION = (0.45, 0.42, 0.13)  # m, where the cup is put down (Tasks 1 and 2)
+SHELF_PLACE_POSITION = (0.5, 0.3, 0.13)  # m, the familiarisation's place
+# m, the hand-over and shelf hand positions; the JACO's reach with an upright cup is shorter
+HANDOVER_POSITION = {"panda": (0.42, -0.45, 0.45), "jaco": (0.40, -0.46, 0.38)}
+SHELF_POSITION = {"panda": (0.25, -0.5, 0.55), "jaco": (0.22, -0.45, 0.50)}
 
 
 def default_tasks(robot: str = "panda") -> dict[str, TaskSpec]:

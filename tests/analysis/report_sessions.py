@@ -41,26 +41,44 @@ class ScriptedTrial:
                 if i == 8:
                     sink.event(t, "abort", "experimenter pressed a")
                     zeros = np.zeros(2)
-                    sink.trial_end(t, status="aborted", phi_executed=zeros,
-                                   phi_final_plan=zeros, phi_ideal=zeros)
+                    sink.trial_end(
+                        t,
+                        status="aborted",
+                        phi_executed=zeros,
+                        phi_final_plan=zeros,
+                        phi_ideal=zeros,
+                    )
                     return
             if i % 5 == 4:
                 step = rng.uniform(0.1, 0.5) * (ctx.task.theta_star - theta)
                 if ctx.condition.strategy == "one_at_a_time":
                     step[np.argmin(np.abs(step))] = 0.0
                 after = np.clip(theta + step + rng.normal(0, 0.05, 2), -1, 1)
-                sink.update(t, WeightUpdate(time=t, strategy=ctx.condition.strategy,
-                                            theta_before=theta, theta_after=after,
-                                            delta_phi=after - theta))
+                sink.update(
+                    t,
+                    WeightUpdate(
+                        time=t,
+                        strategy=ctx.condition.strategy,
+                        theta_before=theta,
+                        theta_after=after,
+                        delta_phi=after - theta,
+                    ),
+                )
                 theta = after
                 sink.theta(t, theta)
         ideal = np.array([1.0, 2.0])
-        sink.trial_end(2.0, status="complete", phi_executed=ideal + rng.uniform(0, 1, 2),
-                       phi_final_plan=ideal + rng.uniform(0, 1, 2), phi_ideal=ideal)
+        sink.trial_end(
+            2.0,
+            status="complete",
+            phi_executed=ideal + rng.uniform(0, 1, 2),
+            phi_final_plan=ideal + rng.uniform(0, 1, 2),
+            phi_ideal=ideal,
+        )
 
 
-def record_sessions(root: Path, *, participants: int = 4,
-                    abort_on: frozenset = frozenset()) -> StudyDesign:
+def record_sessions(
+    root: Path, *, participants: int = 4, abort_on: frozenset = frozenset()
+) -> StudyDesign:
     """Run ``participants`` scripted sessions of the HRI 2018 protocol into ``root``."""
     design = load_design(PROTOCOL)
     store = SessionStore(root)

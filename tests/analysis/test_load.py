@@ -158,6 +158,11 @@ def test_answers_are_one_row_per_condition_with_one_column_per_item(sessions, de
         assert {k: row[k] for k in expected} == expected
     assert study.questionnaire is not None
     assert study.questionnaire.item_ids == design.questionnaire.item_ids
+    assert study.series == {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        explicit = load_sessions(root, protocol=PROTOCOL)
+    assert explicit.questionnaire == design.questionnaire
 
 
 def test_series_frames_are_long_and_labelled(sessions) -> None:
@@ -217,6 +222,8 @@ def test_bad_answers_file_names_row_and_column(tmp_path) -> None:
         read_answers(tmp_path)
 
 
-def test_missing_folder_is_a_clear_error(tmp_path) -> None:
+def test_missing_folder_and_bad_series_are_clear_errors(tmp_path) -> None:
     with pytest.raises(FileNotFoundError, match="no sessions folder"):
         load_sessions(tmp_path / "nowhere")
+    with pytest.raises(ValueError, match=r"unknown series \['forces'\]"):
+        load_sessions(tmp_path, series=("forces",))

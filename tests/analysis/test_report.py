@@ -136,6 +136,7 @@ def test_report_states_protocol_participants_schedule_and_exclusions(recorded, r
     assert "aborted: experimenter pressed a" in text
     assert "sub-P02/trial-03_" in text
     assert "familiarisation trial(s)" in text
+    assert "InteractionTime has no variance" in text  # the statistics' warnings are notes too
 
 
 def test_report_statistics_equal_the_csv_tables(report):
@@ -239,6 +240,8 @@ def test_phri_figures_needs_paper_or_sessions(tmp_path, capsys):
     assert "--paper" in capsys.readouterr().err
 
 
+@pytest.mark.filterwarnings("ignore:left out:UserWarning")
+@pytest.mark.filterwarnings("ignore:InteractionTime has no variance:UserWarning")
 def test_phri_figures_from_sessions_prints_every_figure(recorded, tmp_path, capsys):
     root, _ = recorded
     assert main(["figures", str(root), "--out", str(tmp_path / "f")]) == 0

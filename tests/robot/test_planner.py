@@ -73,8 +73,8 @@ def test_zero_weights_and_a_joint_goal_give_the_straight_line():
     spec = TASKS["one_feature"]
     s = np.linspace(0, 1, 10)[:, None]
     # the straight line stays above the clearance here, so it is the efficiency optimum
-    np.testing.assert_allclose(plan.trajectory.waypoints, spec.start + s * (spec.goal_q - spec.start),
-                               atol=1e-9)  # fmt: skip
+    line = spec.start + s * (spec.goal_q - spec.start)
+    np.testing.assert_allclose(plan.trajectory.waypoints, line, atol=1e-9)
 
 
 @pytest.mark.parametrize("task", ["one_feature", "two_feature"])

@@ -34,6 +34,7 @@ from study.recorder import (
     is_complete,
     is_marked_incomplete,
     mark_incomplete,
+    recover_copy,
 )
 from study.robot.types import Trajectory, WeightUpdate
 
@@ -332,10 +333,19 @@ def test_bad_input_is_refused_with_the_field_name(tmp_path: Path) -> None:
         make_info(theta_star=[1.0, 1.0, 1.0])
 
 
-def test_same_calls_and_start_time_give_identical_files(tmp_path: Path) -> None:
-    a = record(tmp_path / "a.mcap", Script(samples=30))
+def _message_stream(path: Path) -> list[tuple[str, int, bytes]]:
+    with open(path, "rb") as file:
+        return [(channel.topic, message.log_time, message.data)
+                for _, channel, message in make_reader(file).iter_messages(log_time_order=False)]
+
+
+def test_same_calls_and_start_time_give_identical_messages(tmp_path: Path) -> None:
+    # Chunk boundaries follow the wall-clock flush, so only the bytes of the messages (and
+    # the metadata) are reproducible, not the file's bytes.
+    a = record(tmp_path / "a.mcap", Script(samples=30), flush_period=0.001)
     b = record(tmp_path / "b.mcap", Script(samples=30))
-    assert a.read_bytes() == b.read_bytes()
+    stream = _message_stream(a)
+    assert len(stream) == 30 * 5 + 9 and stream == _message_stream(b)  # 1 push, 2 plans
 
 
 def _open_without_footer(tmp_path: Path, samples: int) -> tuple[Path, McapRecorder, Script]:
@@ -412,6 +422,31 @@ def test_mark_incomplete_moves_aside_and_keeps_the_bytes(tmp_path: Path) -> None
         mark_incomplete(path)
     with pytest.raises(FileNotFoundError, match="no recording"):
         mark_incomplete(tmp_path / "nothing.mcap")
+
+
+def test_recover_copy_opens_in_rosbags_and_stays_flagged(tmp_path: Path) -> None:
+    path, recorder, script = _open_without_footer(tmp_path, samples=70)
+    killed = tmp_path / "killed.mcap"
+    killed.write_bytes(path.read_bytes())
+    recorder.finish()
+    before = killed.read_bytes()
+    copy = recover_copy(killed, tmp_path / "killed.recovered.mcap")
+    assert killed.read_bytes() == before and is_complete(copy)
+    with pytest.raises(FileExistsError, match="refusing to overwrite"):
+        recover_copy(killed, copy)
+    typestore = get_typestore(Stores.ROS2_HUMBLE)
+    with AnyReader([copy], default_typestore=typestore) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/joint_states"] == 70 and counts["/interaction/tau_thresholded"] == 70
+    assert counts["/trial_end"] == 0
+    rec = read_recording(copy)
+    assert rec.status == "incomplete" and not rec.complete
+    assert rec.metadata_records["recovery"]["source"] == "killed.mcap"
+    np.testing.assert_array_equal(rec.log.interaction_torques, script.tau_thr[:70])
+    # A finished file copies to the same messages.
+    finished = record(tmp_path / "done.mcap", Script(samples=30))
+    assert _message_stream(recover_copy(finished, tmp_path / "done2.mcap")) == (
+        _message_stream(finished))
 
 
 WRITER = textwrap.dedent("""

@@ -23,7 +23,7 @@ def _pty_reader():
 def test_keys_abort_and_pause_on_a_tty():
     master, stream, keys = _pty_reader()
     try:
-        assert keys.active
+        assert keys.is_tty and not keys.active
         out = io.StringIO()
         console = ExperimenterConsole(console=Console(file=out, width=100), keys=keys,
                                       live=False)
@@ -38,6 +38,10 @@ def test_keys_abort_and_pause_on_a_tty():
         os.write(master, b"a")
         time.sleep(0.05)
         assert console.should_abort() is True
+        console.end_trial("aborted", counts_as_done=False)
+        assert not keys.active  # the terminal is back in line mode for the questionnaire
+        os.write(master, b"a")
+        assert keys.read() == ""
     finally:
         keys.close()
         stream.close()
@@ -46,7 +50,8 @@ def test_keys_abort_and_pause_on_a_tty():
 
 def test_no_tty_means_no_keys_and_plain_lines():
     keys = KeyReader(io.StringIO("pa"))
-    assert not keys.active and keys.read() == ""
+    keys.start()
+    assert not keys.is_tty and not keys.active and keys.read() == ""
     out = io.StringIO()
     console = ExperimenterConsole(console=Console(file=out, width=120), keys=keys, live=False)
     console.start_session("P03", total_trials=9, done_trials=2)

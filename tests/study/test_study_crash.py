@@ -13,7 +13,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
 from study.recorder import has_footer, is_complete

@@ -118,7 +118,7 @@ def test_unknown_top_level_table_and_missing_key(tmp_path):
 def test_not_toml_and_missing_file(tmp_path):
     path = tmp_path / "broken.toml"
     path.write_text("[study\n")
-    with pytest.raises(ValueError, match="broken.toml: not valid TOML"):
+    with pytest.raises(ValueError, match=r"broken\.toml: not valid TOML"):
         load_design(path)
     with pytest.raises(FileNotFoundError):
         load_design(tmp_path / "absent.toml")

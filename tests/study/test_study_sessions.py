@@ -115,7 +115,7 @@ def test_answers_are_saved_long_and_validated(tmp_path, design):
     with pytest.raises(ValueError, match="lack items"):
         session.save_answers(condition, 2, {"Q1": 3}, questionnaire=design.questionnaire,
                              source="terminal")
-    with pytest.raises(ValueError, match="outside 1..7"):
+    with pytest.raises(ValueError, match=r"outside 1\.\.7"):
         session.save_answers(condition, 2, {**answers, "Q4": 9},
                              questionnaire=design.questionnaire, source="terminal")
     assert len(read_tsv(session.folder / "answers.tsv")) == 10

@@ -97,9 +97,7 @@ def three_levels() -> None:
                     )
     frame = pd.DataFrame(rows)
     drop = rng.choice(frame.index, size=9, replace=False)
-    frame.drop(index=drop).to_csv(
-        HERE / "objective_three.csv", index=False, float_format="%.10g"
-    )
+    frame.drop(index=drop).to_csv(HERE / "objective_three.csv", index=False, float_format="%.10g")
 
 
 if __name__ == "__main__":

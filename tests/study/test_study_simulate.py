@@ -1,0 +1,90 @@
+"""Simulated studies through the real runner, arm, recorder: parallel workers give the same
+recorded numbers as one worker, and another seed gives other numbers."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from study.design import load_design
+from study.simulate import simulate_study
+from study.sessions import read_tsv
+
+ROOT = Path(__file__).resolve().parents[2]
+PROTOCOL = ROOT / "protocol" / "hri2018.toml"
+
+
+def _short_protocol(tmp_path: Path) -> Path:
+    """The study shortened for a test: one trial per condition, an 8 s horizon, no
+    familiarisation trial."""
+    text = PROTOCOL.read_text()
+    for old, new in (("trials_per_condition = 2", "trials_per_condition = 1"),
+                     ("horizon = 20.0", "horizon = 8.0"),
+                     ("trials = 1", "trials = 0")):
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    return path
+
+
+def _numbers(out: Path) -> dict[str, object]:
+    """Every recorded number that must not depend on scheduling: per trial file, the theta
+    stream, the update payloads and the trial end; the answers; the manifests' seeds."""
+    numbers: dict[str, object] = {}
+    for path in sorted(out.glob("sub-*/*.mcap")):
+        topics = ("/theta", "/update", "/trial_end")
+        rows = []
+        with path.open("rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            for _, channel, message, msg in reader.iter_decoded_messages(topics=topics):
+                rows.append((channel.topic, message.log_time,
+                             list(msg.data) if channel.topic == "/theta" else msg.data))
+        start = rows[0][1] if rows else 0
+        numbers[f"{path.parent.name}/{path.name}"] = [(t, n - start, d) for t, n, d in rows]
+    for path in sorted(out.glob("sub-*/answers.tsv")):
+        numbers[str(path.relative_to(out))] = [(r["position"], r["item"], r["response"])
+                                               for r in read_tsv(path)]
+    for path in sorted(out.glob("sub-*/session.json")):
+        manifest = json.loads(path.read_text())
+        numbers[str(path.relative_to(out))] = [
+            (t["index"], [(a["seed"], a["status"]) for a in t["attempts"]])
+            for t in manifest["trials"]]
+    return numbers
+
+
+@pytest.fixture(scope="module")
+def short_design(tmp_path_factory):
+    return load_design(_short_protocol(tmp_path_factory.mktemp("protocol")))
+
+
+def test_parallel_study_is_reproducible(tmp_path, short_design):
+    a = simulate_study(short_design, participants=2, out=tmp_path / "a", seed=3, jobs=2,
+                       progress=False)
+    b = simulate_study(short_design, participants=2, out=tmp_path / "b", seed=3, jobs=1,
+                       progress=False)
+    numbers_a, numbers_b = _numbers(a), _numbers(b)
+    assert len([k for k in numbers_a if k.endswith(".mcap")]) >= 8
+    assert numbers_a == numbers_b
+    rows = read_tsv(a / "participants.tsv")
+    assert [(r["participant_id"], r["status"]) for r in rows] == [("P01", "complete"),
+                                                                  ("P02", "complete")]
+    # Running again into the same folder keeps the finished sessions untouched.
+    before = {p: p.stat().st_mtime_ns for p in a.rglob("*.mcap")}
+    simulate_study(short_design, participants=2, out=a, seed=3, jobs=1, progress=False)
+    assert {p: p.stat().st_mtime_ns for p in a.rglob("*.mcap")} == before
+    # ... and refuses to mix seeds in one folder.
+    with pytest.raises(ValueError, match="entropy"):
+        simulate_study(short_design, participants=1, out=a, seed=4, jobs=1, progress=False)
+
+
+def test_another_seed_gives_other_numbers(tmp_path, short_design):
+    a = simulate_study(short_design, participants=1, out=tmp_path / "a", seed=1, jobs=1,
+                       progress=False)
+    b = simulate_study(short_design, participants=1, out=tmp_path / "b", seed=2, jobs=1,
+                       progress=False)
+    assert _numbers(a) != _numbers(b)
