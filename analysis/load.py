@@ -7,6 +7,7 @@ record by record and reported as incomplete. Nothing is ever left out silently.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -143,6 +144,35 @@ def _nan_list(values: Sequence[float | None]) -> np.ndarray:
     return np.array([math.nan if v is None else v for v in values], dtype=float)
 
 
+def _structured(decoded: dict[str, list[tuple[int, object]]], start_ns: int, f: int,
+                finished: bool, last_ns: int) -> tuple[list, pd.DataFrame, str, list, float]:
+    """The JSON topics: updates, events, and the trial end (status, features, duration)."""
+    updates = []
+    for ns, msg in decoded[TOPIC_UPDATE]:
+        u = json.loads(msg.data)
+        updates.append((_seconds(ns, start_ns), WeightUpdate(
+            time=u["time"], strategy=u["strategy"], theta_before=u["theta_before"],
+            theta_after=u["theta_after"], delta_phi=u["delta_phi"], chosen=u["chosen"],
+            scores=np.array(u["scores"], dtype=float))))
+    event_rows = []
+    for ns, msg in decoded[TOPIC_EVENTS]:
+        e = json.loads(msg.data)
+        event_rows.append((_seconds(ns, start_ns), e["kind"], e["detail"]))
+    events = pd.DataFrame(event_rows, columns=["t", "kind", "detail"])
+    end = decoded[TOPIC_TRIAL_END]
+    if end:
+        end_ns, end_msg = end[-1]
+        payload = json.loads(end_msg.data)
+        recorded_status = payload["status"]
+        phis = [_nan_list(payload[k]) for k in ("phi_executed", "phi_final_plan", "phi_ideal")]
+        duration = _seconds(end_ns, start_ns)
+    else:
+        recorded_status = STATUS_ABORTED if finished else STATUS_INCOMPLETE
+        phis = [np.full(f, np.nan)] * 3
+        duration = _seconds(last_ns, start_ns)
+    return updates, events, recorded_status, phis, duration
+
+
 def read_recording(path: str | Path, *, series: Iterable[str] = SERIES) -> TrialRecording:
     """Read one trial file (finished or salvaged). ``series``: which of "theta",
     "interaction", "joint_states", "plans", "corrections" to decode besides the log."""
@@ -184,7 +214,7 @@ def read_recording(path: str | Path, *, series: Iterable[str] = SERIES) -> Trial
     factory = DecoderFactory()
     decoded: dict[str, list[tuple[int, object]]] = {topic: [] for topic in topics}
     decoders: dict[int, object] = {}
-    messages.sort(key=lambda m: m.log_time)  # stable: equal stamps keep file order
+    # File order is the order of the sink calls (one writer thread), as a MemorySink keeps.
     for message in messages:
         channel = channels.get(message.channel_id)
         if channel is None or channel.topic not in topics:
@@ -197,41 +227,33 @@ def read_recording(path: str | Path, *, series: Iterable[str] = SERIES) -> Trial
                 raise ValueError(f"{path}: cannot decode topic {channel.topic} "
                                  f"({channel.message_encoding})")
             decoders[channel.id] = decode
-        decoded[channel.topic].append((message.log_time, decode(message.data)))
+        try:
+            decoded[channel.topic].append((message.log_time, decode(message.data)))
+        except Exception as exc:  # a malformed message: name it rather than crash
+            raise ValueError(f"{path}: cannot decode a {channel.topic} message at log time "
+                             f"{message.log_time}: {type(exc).__name__}: {exc}") from exc
 
     features, joints = info.feature_names, info.joint_names
     f = len(features)
-    updates = []
-    for ns, msg in decoded[TOPIC_UPDATE]:
-        u = json.loads(msg.data)
-        updates.append((_seconds(ns, start_ns), WeightUpdate(
-            time=u["time"], strategy=u["strategy"], theta_before=u["theta_before"],
-            theta_after=u["theta_after"], delta_phi=u["delta_phi"], chosen=u["chosen"],
-            scores=np.array(u["scores"], dtype=float))))
-    event_rows = []
-    for ns, msg in decoded[TOPIC_EVENTS]:
-        e = json.loads(msg.data)
-        event_rows.append((_seconds(ns, start_ns), e["kind"], e["detail"]))
-    events = pd.DataFrame(event_rows, columns=["t", "kind", "detail"])
-    end = decoded[TOPIC_TRIAL_END]
-    if end:
-        end_ns, end_msg = end[-1]
-        payload = json.loads(end_msg.data)
-        recorded_status = payload["status"]
-        phis = [_nan_list(payload[k]) for k in ("phi_executed", "phi_final_plan", "phi_ideal")]
-        duration = _seconds(end_ns, start_ns)
-    else:
-        recorded_status = STATUS_ABORTED if finished else STATUS_INCOMPLETE
-        phis = [np.full(f, np.nan)] * 3
-        duration = _seconds(max((m.log_time for m in messages), default=start_ns), start_ns)
+    try:
+        updates, events, recorded_status, phis, duration = _structured(
+            decoded, start_ns, f, finished,
+            max((m.log_time for m in messages), default=start_ns))
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: a JSON record lacks or mistypes {exc}") from exc
     recovered = metadata.get(METADATA_RECOVERY)
     complete = finished and not is_marked_incomplete(path) and recovered is None
     status = recorded_status if complete else STATUS_INCOMPLETE
     abort_reason = ""
     if status == STATUS_ABORTED:
-        reasons = events.loc[events["kind"] == "abort", "detail"]
-        abort_reason = metadata.get(METADATA_RESULT, {}).get("reason", "") or (
-            reasons.iloc[-1] if len(reasons) else "")
+        # The recorder's own reason, else the last event that is not the start (the trial
+        # loop reports e.g. a safety stop as an event, then ends the trial as aborted).
+        abort_reason = metadata.get(METADATA_RESULT, {}).get("reason", "")
+        later = events[events["kind"] != "start"]
+        if not abort_reason and len(later):
+            kind, detail = later.iloc[-1][["kind", "detail"]]
+            abort_reason = f"{kind}: {detail}" if detail and kind != "abort" else (
+                detail or kind)
 
     tau_thr = decoded[TOPIC_TAU_THRESHOLDED]
     interaction_times = np.array([_seconds(ns, start_ns) for ns, _ in tau_thr])
@@ -448,6 +470,12 @@ def load_sessions(path: str | Path, *, series: Iterable[str] = (),
                     frames[name].append(frame.assign(**base)[[*base, *frame.columns]])
     trials = pd.DataFrame(trial_rows, columns=[*TRIAL_COLUMNS, "condition", "seed"])
     excluded = pd.DataFrame(excluded_rows, columns=list(EXCLUDED_COLUMNS))
+    # Unreadable files have no trial number: nullable integers keep the others integral.
+    trials["trial"] = trials["trial"].astype("Int64")
+    with contextlib.suppress(TypeError, ValueError, OverflowError):  # else left as objects
+        trials["seed"] = trials["seed"].astype("UInt64")  # 64-bit seeds exceed int64
+    trials["included"] = trials["included"].astype(bool)
+    excluded["trial"] = excluded["trial"].astype("Int64")
     answer_frame = (pd.concat([a for a in answers if len(a)], ignore_index=True)
                     if any(len(a) for a in answers)
                     else pd.DataFrame(columns=["participant", "strategy", "task"]))

@@ -4,6 +4,7 @@ the CSV / Markdown / LaTeX tables. ``phri report SESSIONS --out DIR`` writes it.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import html
 import json
@@ -258,11 +259,8 @@ def _statistics_section(content: ReportContent, out_dir: Path) -> str:
     parts.append("<h3>Questionnaire reliability (Cronbach's alpha, 95% CI)</h3>")
     parts.append(frame_html(content.reliability, css_class="reliability"))
     if content.items is not None:
-        items = content.items
-        if not isinstance(items, pd.DataFrame):
-            items = getattr(items, "items", items)
         parts.append("<h3>Table 1: questionnaire items by scale</h3>")
-        parts.append(table1_html(table1_frame(items, content.reliability)))
+        parts.append(table1_html(table1_frame(content.items, content.reliability)))
     parts.append("</section>")
     return "\n".join(parts)
 
@@ -494,6 +492,7 @@ def write_report(
     out_dir: Path | str,
     *,
     bin_width: float = 0.1,
+    questionnaire: object | None = None,
     extra_figures: Mapping[str, Sequence[Path]] | None = None,
     generated_by: str = "",
 ) -> Path:
@@ -503,7 +502,10 @@ def write_report(
 
     Trials the loader leaves out (aborted, incomplete, unreadable, duplicates) are listed
     on the page with the reason, and every loader warning appears in its notes.
-    extra_figures: more {name: paths} to show (e.g. the 2-D simulation's Fig. 2 and 3).
+    questionnaire: a ``Questionnaire`` to score the answers with when the loader found none
+    (the protocol file named in the manifests is missing or changed); None to use the
+    loader's. extra_figures: more {name: paths} to show (e.g. the 2-D simulation's Fig. 2
+    and 3). Figure files of an earlier run that this run does not write are removed.
     """
     from analysis.figures.paper import write_paper_figures
     from analysis.load import load_sessions
@@ -514,6 +516,15 @@ def write_report(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         loaded = load_sessions(sessions)
+        if questionnaire is not None:
+            loaded = dataclasses.replace(loaded, questionnaire=questionnaire)
+        elif loaded.questionnaire is None and len(loaded.answers):
+            warnings.warn(
+                "questionnaire answers were recorded but not scored: the protocol file the "
+                "sessions name was not found with its recorded SHA-256 (phri report "
+                "--protocol FILE scores them with FILE's questionnaire)",
+                stacklevel=2,
+            )
         analysis = analyse_study(loaded, bin_width=bin_width)
     notes = [str(w.message) for w in caught]
     for caught_warning in caught:  # still shown on the terminal, as the loader meant them
@@ -525,6 +536,7 @@ def write_report(
         )
     figures = dict(write_paper_figures(study_frames(analysis), out / "figures"))
     figures.update(extra_figures or {})
+    _remove_stale(out / "figures", keep=figures)
     table_dir = out / "tables"
     written = write_tables(analysis.tables, table_dir)
     measures_csv = table_dir / "measures.csv"
@@ -557,6 +569,17 @@ def write_report(
         generated_by=generated_by,
     )
     return render_report(content, out)
+
+
+def _remove_stale(folder: Path, *, keep: Mapping[str, Sequence[Path]]) -> None:
+    """Delete this module's own figure files from an earlier run that were not written now
+    (e.g. Table 1 when the questionnaire is no longer scored), so the folder matches the
+    page. Only files named after ``FIGURE_NAMES`` are touched."""
+    kept = {Path(p).resolve() for paths in keep.values() for p in paths}
+    for name in FIGURE_NAMES:
+        for path in folder.glob(f"{name}.*"):
+            if path.suffix in (".png", ".pdf", ".md", ".html") and path.resolve() not in kept:
+                path.unlink()
 
 
 _TABLE_KINDS = {".csv": "CSV", ".md": "Markdown", ".tex": "LaTeX"}

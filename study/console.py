@@ -88,8 +88,12 @@ class ExperimenterConsole:
     """
 
     def __init__(self, *, console: Console | None = None, keys: KeyReader | None = None,
-                 refresh_period: float = 0.1, live: bool | None = None) -> None:
+                 refresh_period: float = 0.1, live: bool | None = None,
+                 confirm_instructions: bool = False) -> None:
         self.console = console or Console(stderr=True)
+        # With a real participant the experimenter confirms that the instructions were given
+        # (Enter) before the condition's first trial starts.
+        self.confirm_instructions = confirm_instructions
         self.keys = keys if keys is not None else KeyReader()
         self.refresh_period = refresh_period
         self.use_live = self.console.is_terminal if live is None else live
@@ -119,6 +123,8 @@ class ExperimenterConsole:
 
     def show_instructions(self, title: str, text: str) -> None:
         self.console.print(Panel(text, title=title, expand=False))
+        if self.confirm_instructions and self.keys.is_tty:
+            self.console.input("Press Enter when the participant is ready to start. ")
 
     def message(self, text: str) -> None:
         self.console.print(text)
@@ -233,10 +239,12 @@ class ExperimenterConsole:
         table.add_row("force", f"{self.force:6.1f} N  (peak {self.peak_force:.1f} N)")
         table.add_row("updates", str(self.updates))
         table.add_row("event", self.last_event)
+        table.add_row("progress", Group(
+            ProgressBar(total=max(self.total_trials, 1), completed=self.done_trials, width=40),
+            Text(f" {self.done_trials}/{self.total_trials} trials done")))
+        table.add_row("keys", Text(HELP, style="dim"))
         state = Text("PAUSED", style="bold yellow") if self.paused else Text("running")
-        progress = ProgressBar(total=max(self.total_trials, 1), completed=self.done_trials,
-                               width=40)
-        return Panel(Group(table, progress, Text(HELP, style="dim")), title=state)
+        return Panel(table, title=state)
 
 
 class QuietConsole:

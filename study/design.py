@@ -27,6 +27,7 @@ KNOWN_FEATURES = ("efficiency", "cup", "table", "person", "length", "human")
 KNOWN_STRATEGIES = STRATEGIES
 KNOWN_ROBOTS = ("panda", "jaco")  # study.robot.scene.ROBOTS
 RANGE_SOURCES = ("calibrate", "given")
+SCALINGS = ("none", "study_ranges")
 
 
 def protocol_sha256(path: str | Path) -> str:
@@ -117,12 +118,25 @@ class PlannerDesign:
 
 @dataclass(frozen=True)
 class InteractionDesign:
-    """torque_thresholds: (dof,) N m below which external torque is zeroed."""
+    """torque_thresholds: (dof,) N m below which external torque is zeroed; admittance_gain:
+    mu (rad per N m); admittance_scaling: "none" or "study_ranges" (mu times the geometric
+    mean of reference_ranges (F,) / our calibrated ranges)."""
 
     torque_thresholds: np.ndarray
     admittance_gain: float
     deformation_window: int
     update_rate_hz: float
+    admittance_scaling: str = "none"
+    reference_ranges: np.ndarray | None = None
+
+    def gain_for(self, ranges: np.ndarray | None) -> float:
+        """mu for features whose calibrated ranges (F,) are ``ranges``."""
+        if self.admittance_scaling == "none":
+            return self.admittance_gain
+        if ranges is None or self.reference_ranges is None:
+            raise ValueError("admittance_scaling = \"study_ranges\" needs feature ranges")
+        ratios = self.reference_ranges / np.asarray(ranges, dtype=float)
+        return float(self.admittance_gain * np.exp(np.mean(np.log(ratios))))
 
 
 @dataclass(frozen=True)
@@ -405,7 +419,15 @@ def parse_design(data: Mapping[str, object], *, source: str, sha256: str = "") -
         admittance_gain=interaction_table.number("admittance_gain"),
         deformation_window=interaction_table.integer("deformation_window", minimum=1),
         update_rate_hz=interaction_table.number("update_rate_hz", positive=True),
+        admittance_scaling=interaction_table.choice("admittance_scaling", SCALINGS, "none"),
+        reference_ranges=(interaction_table.vector("reference_ranges", n_learned,
+                                                   what=what_theta, positive=True)
+                          if "reference_ranges" in interaction_table.data else None),
     )
+    if interaction.admittance_scaling != "none" and interaction.reference_ranges is None:
+        raise interaction_table.fail("reference_ranges", None,
+                                     f"required when admittance_scaling = "
+                                     f"\"{interaction.admittance_scaling}\"")
     interaction_table.finish()
 
     tasks_table = top.table("tasks")

@@ -103,6 +103,8 @@ _NS = 1_000_000_000
 class TrialInfo:
     """What identifies one trial and what the loader needs to interpret its file.
 
+    trial: the trial's number in the session (with participant, strategy and task it names
+    the trial in every analysis table); seed: the trial's random seed;
     feature_names: (F,) learned features in protocol order; theta0, theta_star: (F,);
     joint_names: (dof,); sample_period: seconds between joint-state / interaction samples;
     condition: defaults to ``"<strategy>:<task>"``; familiarisation trials are recorded like
@@ -211,12 +213,15 @@ class McapRecorder:
     ``abort(reason)`` (status 'aborted', the file is finished and readable either way).
     Times passed to the sink methods are seconds since the trial start; they become integer
     nanoseconds ``start_time_ns + round(t * 1e9)`` (``start_time_ns`` defaults to the wall
-    clock at construction; pass a fixed value for byte-reproducible files).
+    clock at construction; pass a fixed value for reproducible messages: chunk boundaries
+    follow the wall-clock flush, so the file bytes may still differ).
 
-    Durability: a background thread flushes the open chunk and fsyncs every
-    ``flush_period`` seconds of *wall-clock* time whenever something new was written
+    Durability: a background thread closes the open chunk, hands it to the OS and fsyncs
+    every ``flush_period`` seconds of *wall-clock* time whenever something new was written
     (simulated trials run faster than real time, so sim time would flush too rarely or too
-    often); events and the trial end are flushed and fsynced immediately.
+    often). Events and the trial end are handed to the OS at once (safe from SIGKILL on
+    return) and fsynced by that thread straight away, so the trial loop never blocks on the
+    disk; ``sync()`` waits for the fsync; ``finish``/``abort`` fsync before returning.
 
     Topics (all ``cdr`` encoded, ``ros2msg`` schemas, log time = trial start + t, integer ns):
 
@@ -294,11 +299,14 @@ class McapRecorder:
             self._writer.add_metadata(METADATA_TRIAL, metadata)
             self._register_channels()
             self._build_templates()
-            self._sync()
+            self._writer.flush()  # header and metadata reach the OS; the flusher fsyncs them
+            self._dirty = True
         except BaseException:
             self._stream.close()
             raise
-        self._stop = threading.Event()
+        self._stopping = False
+        self._fsync_due = False
+        self._wake = threading.Event()
         self._flusher = threading.Thread(target=self._flush_loop, name=f"mcap-flush:{path}",
                                          daemon=True)
         self._flusher.start()
@@ -478,7 +486,7 @@ class McapRecorder:
 
     def event(self, t: float, kind: str, detail: str = "") -> None:
         self._string(TOPIC_EVENTS, self._ns(t), {"kind": str(kind), "detail": str(detail)})
-        self.sync()  # events are what the experimenter looks for after a crash
+        self._flush_now()  # events are what the experimenter looks for after a crash
 
     def trial_end(self, t: float, *, status: str, phi_executed: np.ndarray,
                   phi_final_plan: np.ndarray, phi_ideal: np.ndarray) -> None:
@@ -496,34 +504,54 @@ class McapRecorder:
         }
         self._string(TOPIC_TRIAL_END, self._ns(t), _finite_json(payload))
         self.status = status
-        self.sync()
+        self._flush_now()
 
     # -- durability and lifecycle -------------------------------------------------------
 
     def sync(self) -> None:
-        """Close the open chunk, write it out and fsync the file (the durability point)."""
+        """Close the open chunk, write it out and fsync the file, waiting for the disk."""
         with self._lock:
             if self._finished:
                 return
-            self._sync()
+            self._writer.flush()
+            os.fsync(self._stream.fileno())
+            self._dirty = False
 
-    def _sync(self) -> None:
-        # Caller holds self._lock (or no other thread exists yet).
-        self._writer.flush()
-        os.fsync(self._stream.fileno())
-        self._dirty = False
+    def _flush_now(self) -> None:
+        """Hand everything to the OS now (a SIGKILL can no longer lose it) and have the
+        flusher thread fsync at once, so the trial loop never waits on the disk."""
+        with self._lock:
+            if self._finished:
+                return
+            self._writer.flush()
+            self._dirty = False
+            self._fsync_due = True
+        self._wake.set()
 
     def _flush_loop(self) -> None:
         fd = self._stream.fileno()
-        while not self._stop.wait(self.flush_period):
+        period = self.flush_period
+        deadline = time.monotonic() + period
+        while True:
+            # A fixed schedule, not "period after the last fsync": the slow fsync and a busy
+            # interpreter must not stretch the interval.
+            self._wake.wait(max(0.0, deadline - time.monotonic()))
+            self._wake.clear()
+            if self._stopping:
+                return  # _close flushes and fsyncs the rest
+            now = time.monotonic()
+            if now >= deadline:
+                deadline = max(deadline + period, now + 0.5 * period)
             with self._lock:
-                if not self._dirty or self._finished:
-                    continue
-                self._writer.flush()  # hands the closed chunk to the OS: fast
-                self._dirty = False
-            # The slow part runs without the lock so the trial loop never waits on the disk;
-            # _close joins this thread before the file is closed.
-            os.fsync(fd)
+                if self._dirty:
+                    self._writer.flush()  # closes the chunk and hands it to the OS: fast
+                    self._dirty = False
+                    self._fsync_due = True
+                due, self._fsync_due = self._fsync_due, False
+            if due:
+                # The slow part runs without the lock so the trial loop never waits on the
+                # disk; _close joins this thread before the file is closed.
+                os.fsync(fd)
 
     def finish(self) -> Path:
         """End the recording normally and close the file; returns its path.
@@ -552,7 +580,8 @@ class McapRecorder:
         return self._close({"status": self.status or STATUS_ABORTED, "reason": str(reason)})
 
     def _close(self, result: dict[str, str]) -> Path:
-        self._stop.set()
+        self._stopping = True
+        self._wake.set()
         self._flusher.join()
         with self._lock:
             duration = (self._last_ns - self.start_time_ns) / 1e9

@@ -18,7 +18,7 @@ import numpy as np
 
 from study.design import Condition, StudyDesign, TaskDesign
 from study.questionnaire.administer import Respondent, experience_from_summaries
-from study.recorder import TrialInfo, has_footer, mark_incomplete
+from study.recorder import TrialInfo, has_footer, mark_incomplete, recover_copy
 from study.robot.types import Trajectory, WeightUpdate
 from study.schedule import TrialSlot, trial_plan
 from study.sessions import Session, SessionStore
@@ -238,6 +238,14 @@ def recover_session(session: Session) -> list[str]:
             moved = mark_incomplete(path)
             attempt["file"] = moved.name
             detail = f"writer died mid-trial; kept as {moved.name}"
+            # A finished copy of what was salvaged, for tools that need an MCAP summary
+            # (ros2 bag, rosbags); the torn original stays as it is.
+            copy = moved.with_name(moved.name.removesuffix(".mcap") + ".recovered.mcap")
+            try:
+                recover_copy(moved, copy)
+                attempt["recovered_copy"] = copy.name
+            except (OSError, ValueError) as error:
+                detail += f" (no recovered copy: {error})"
         attempt["status"] = "incomplete"
         attempt["detail"] = detail
         session.trial_entry(index)["status"] = "incomplete"
@@ -262,8 +270,9 @@ def run_session(
 
     Recovers attempts left 'running' by a crash, skips what the manifest says is done,
     shows each condition's instructions, repeats aborted trials (at most ``max_attempts``
-    attempts per trial, then ``SessionStopped``), gives the questionnaire after each
-    condition, and marks the session complete (also in ``store``'s participants.tsv).
+    attempts of one trial in this run, then ``SessionStopped``), gives the questionnaire
+    after each condition, and marks the session complete (also in ``store``'s
+    participants.tsv).
     """
     from study.console import QuietConsole
 

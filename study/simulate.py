@@ -18,7 +18,13 @@ import numpy as np
 
 from study.design import StudyDesign, TaskDesign, load_design
 from study.recorder import McapRecorder
-from study.runner import SessionBackends, TrialContext, respondent_rng, run_session
+from study.runner import (
+    SessionBackends,
+    SessionStopped,
+    TrialContext,
+    respondent_rng,
+    run_session,
+)
 from study.sessions import SessionStore
 
 HUMAN_KINDS = ("optimal", "noisy", "biased")
@@ -155,10 +161,11 @@ def make_backends(design: StudyDesign, *, arm: str = "mujoco", human: str = "sim
 
         world = _task_world(design, ctx.condition.task)
         task = ctx.task
-        # All-at-once never normalises: ranges are calibrated only for the strategies that do.
-        needs_ranges = ctx.condition.strategy != "all_at_once"
-        learner_config = design.learner_config(ranges=world.ranges() if needs_ranges
-                                               else None)
+        # All-at-once never normalises; the ranges are needed for it only to scale mu.
+        scaled = design.interaction.admittance_scaling != "none"
+        needs_ranges = scaled or ctx.condition.strategy != "all_at_once"
+        ranges = world.ranges() if needs_ranges else None
+        learner_config = design.learner_config(ranges=ranges)
         person = PopulationModel().draw(ctx.participant_rng())
         if kind != "noisy":  # the population's noise is the noisy kind's; others zero it
             person = parameters_for_kind(kind, base=person)
@@ -173,7 +180,7 @@ def make_backends(design: StudyDesign, *, arm: str = "mujoco", human: str = "sim
             task=world.task_spec, strategy=ctx.condition.strategy, seed=ctx.seed,
             interaction=InteractionConfig(
                 thresholds=design.interaction.torque_thresholds,
-                admittance_gain=design.interaction.admittance_gain,
+                admittance_gain=design.interaction.gain_for(ranges),
                 window=design.interaction.deformation_window),
             learner_config=learner_config,
             control_rate=design.robot.control_rate_hz,
@@ -226,12 +233,16 @@ def simulate_participant(protocol: str, out: str, index: int, seed: int, *,
     respondent = SimulatedRespondent.draw(respondent_rng(entropy, index))
 
     def done(slot, summary) -> None:
-        if progress_queue is not None:
+        # Progress counts finished trials; an aborted attempt is repeated and counted then.
+        if progress_queue is not None and summary.get("status") == "complete":
             progress_queue.put((pid, slot.index))
 
-    outcome = run_session(design, session, backends=make_backends(design, human=human),
-                          respondent=respondent, store=store, on_trial_done=done,
-                          max_attempts=max_attempts)
+    try:
+        outcome = run_session(design, session, backends=make_backends(design, human=human),
+                              respondent=respondent, store=store, on_trial_done=done,
+                              max_attempts=max_attempts)
+    except SessionStopped as error:
+        raise SessionStopped(f"participant {pid}: {error}") from None
     return {"participant": pid, "trials_run": outcome.trials_run, "complete": outcome.complete}
 
 
@@ -275,7 +286,10 @@ def simulate_study(design: StudyDesign, *, participants: int, out: str | Path, s
                         queue.get()
                         bar.advance(task)
                     for future in finished:
-                        future.result()  # re-raise a worker's error here
+                        if future.exception() is not None:
+                            for other in pending:
+                                other.cancel()
+                            raise future.exception()  # a worker's error, here
                 bar.update(task, completed=total)
     return out
 

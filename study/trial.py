@@ -315,6 +315,7 @@ def run_trial(spec: TrialSpec, *, arm: ArmBackend, human: Human, learner: Learne
                 theta = learned.update.theta_after
                 plan = learned.plan
                 tracker.retarget(plan.trajectory, t)
+                goal = plan.trajectory.waypoints[-1]
                 sink.update(t, learned.update)
                 sink.theta(t, theta)
                 sink.plan(t, plan.trajectory, theta)
@@ -385,3 +386,137 @@ def run_trial(spec: TrialSpec, *, arm: ArmBackend, human: Human, learner: Learne
         control_steps=k,
         events=tuple(events),
     )
+
+
+# ----------------------------------------------------------------------------------------
+# construction of a simulated trial (kept apart from the loop: the session runner builds
+# its parts from the protocol instead)
+
+# The study's feature ranges (JACO2, study-parameters.md), used only to carry the study's
+# admittance gain over to our features: see ``scaled_admittance_gain``.
+STUDY_RANGES = {"cup": 1.876, "table": 0.692}
+STUDY_ADMITTANCE_GAIN = 0.01
+
+
+def scaled_admittance_gain(feature_names: tuple[str, ...], ranges: np.ndarray, *,
+                           study_gain: float = STUDY_ADMITTANCE_GAIN) -> float:
+    """The study's mu carried over to our robot and features.
+
+    A push changes theta by alpha x mu x (feature sensitivity); our features (summed over
+    our waypoints, on the Panda) span ranges about 20-30 times the study's, so the same mu
+    would move the weights 20-30 times further per push and the weights would jump to their
+    bounds after one or two samples. Scaling mu by the geometric mean of
+    study range / our range keeps a push's effect on theta, relative to each feature's
+    range, what it was in the study. Features the study did not have count with ratio 1.
+    """
+    ratios = [STUDY_RANGES.get(name, r) / r for name, r in zip(feature_names, ranges,
+                                                                 strict=True)]
+    return float(study_gain * np.exp(np.mean(np.log(ratios))))
+
+
+@dataclass(frozen=True)
+class SimulatedTrial:
+    """The parts of one simulated trial, ready for ``run_trial(spec, arm=..., ...)``."""
+
+    spec: TrialSpec
+    arm: Any
+    human: Human
+    learner: Learner
+    planner: Planner
+    scene: Any
+    ranges: np.ndarray
+
+    def memory_sink(self) -> Any:
+        """A fresh in-memory sink for this trial."""
+        from study.memory_sink import MemorySink
+
+        return MemorySink(feature_names=self.spec.learner_config.feature_names,
+                          theta0=np.asarray(self.spec.task.theta0),
+                          theta_star=np.asarray(self.spec.task.theta_star),
+                          sample_period=1.0 / self.spec.recording_rate)
+
+    def run(self, sink: TrialSink, **options: Any) -> TrialResult:
+        return run_trial(self.spec, arm=self.arm, human=self.human, learner=self.learner,
+                         planner=self.planner, sink=sink, **options)
+
+
+STUDY_CALIBRATION_GRID = (-1.0, -0.5, 0.0, 0.5, 1.0)
+# The grid our learners' ranges come from by default. With the arm's cup feature
+# (1 - cos tilt, features.py) a negative cup weight makes the planner turn the cup upside
+# down, so over the study's symmetric grid the cup's range (about 37 on the Panda: 19
+# waypoints x 2) measures upside-down plans and a normalised cup change never beats the
+# table's; one-at-a-time then cannot learn the cup at all. The weights these tasks move
+# between (theta0 = 0 to theta* = 1) span [0, 1], so that is the range of theta values
+# (paper footnote 2) we calibrate over.
+LEARNING_CALIBRATION_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
+_RANGES_CACHE: dict[tuple[str, str, tuple[float, ...]], np.ndarray] = {}
+
+
+def task_ranges(task: TaskSpec, scene: Any, *,
+                grid: tuple[float, ...] = STUDY_CALIBRATION_GRID) -> np.ndarray:
+    """Feature ranges of ``task`` (paper footnote 2) by ``calibrate_ranges`` over the
+    weight grid ``grid``^F; computed once per (robot, task, grid) and process."""
+    from study.robot.calibration import calibrate_ranges, product_grid
+
+    key = (task.robot, task.name, tuple(float(v) for v in grid))
+    if key not in _RANGES_CACHE:
+        planner = task.planner(scene)
+        _RANGES_CACHE[key] = calibrate_ranges(
+            planner, weight_grid=product_grid(len(task.feature_names), values=key[2]))
+    return _RANGES_CACHE[key].copy()
+
+
+def build_simulated_trial(robot: str, task_name: str, strategy: str, human_kind: str,
+                          seed: int, *, person: Any | None = None,
+                          admittance_gain: float | None = None, window: int = 5,
+                          thresholds: np.ndarray | None = None, step_size: float = 2.0,
+                          force_limit: float = 60.0, update_rate: float = 10.0,
+                          recording_rate: float = 100.0,
+                          calibration_grid: tuple[float, ...] = LEARNING_CALIBRATION_GRID,
+                          concurrent_learning: bool = False) -> SimulatedTrial:
+    """A MuJoCo trial of ``task_name`` (``default_tasks(robot)``) with a simulated person.
+
+    strategy: a learner of ``study.robot.learners.STRATEGIES``; human_kind: "optimal",
+    "noisy" or "biased" (``person``, e.g. drawn by ``study.humans.population``, overrides
+    the kind's preset parameters); seed: the person's randomness
+    (``numpy.random.SeedSequence([seed])``). admittance_gain: mu; default the study's 0.01
+    rescaled by ``scaled_admittance_gain`` with the ranges over the study's grid;
+    calibration_grid: weight values whose product grid gives the one-at-a-time ranges
+    (default ``LEARNING_CALIBRATION_GRID``, see there); thresholds: (dof,) N m, default the
+    study's.
+    """
+    from study.arms.mujoco_arm import MuJoCoArm, default_limits
+    from study.humans.simulated import make_simulated_human
+    from study.robot.interaction import JACO_THRESHOLDS
+    from study.robot.learners import make_learner
+    from study.robot.scene import load_scene
+    from study.robot.tasks import default_tasks
+
+    tasks = default_tasks(robot)
+    if task_name not in tasks:
+        raise ValueError(f"unknown task {task_name!r} for {robot}; choose one of "
+                         f"{sorted(tasks)}")
+    task = tasks[task_name]
+    scene = load_scene(robot)
+    planner = task.planner(scene)
+    ranges = task_ranges(task, scene, grid=calibration_grid)
+    config = LearnerConfig.uniform(task.feature_names, step_size=step_size, ranges=ranges)
+    learner = make_learner(strategy, config)
+    if thresholds is None:
+        thresholds = np.resize(np.array(JACO_THRESHOLDS), scene.dof)
+    if admittance_gain is None:
+        # scaled with ranges over the study's own grid, whatever grid normalises the learner
+        study_grid_ranges = task_ranges(task, scene, grid=STUDY_CALIBRATION_GRID)
+        mu = scaled_admittance_gain(task.feature_names, study_grid_ranges)
+    else:
+        mu = admittance_gain
+    interaction = InteractionConfig(thresholds=thresholds, admittance_gain=mu, window=window)
+    arm = MuJoCoArm(scene, q0=task.start, limits=default_limits(scene, force_limit=force_limit))
+    desired = planner.plan(task.theta_star).trajectory
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed)]))
+    human = make_simulated_human(human_kind, scene, desired, rng=rng, params=person)
+    spec = TrialSpec(task=task, strategy=strategy, seed=int(seed), interaction=interaction,
+                     learner_config=config, horizon=task.horizon, update_rate=update_rate,
+                     recording_rate=recording_rate, concurrent_learning=concurrent_learning)
+    return SimulatedTrial(spec=spec, arm=arm, human=human, learner=learner, planner=planner,
+                          scene=scene, ranges=ranges)

@@ -70,10 +70,7 @@ def write_paper_figures(frames: StudyFrames, out_dir: Path | str) -> dict[str, t
     panels = plot_away_figure(frames.measures, frames.scale_scores, tukey=frames.tukey)
     written["fig7_away_undoing"] = save_figure(panels["cup"].figure, out, "fig7_away_undoing")
     if frames.items is not None:
-        items = getattr(frames.items, "items", frames.items)
-        if isinstance(frames.items, pd.DataFrame):
-            items = frames.items
-        table = table1_frame(items, frames.reliability)
+        table = table1_frame(frames.items, frames.reliability)
         ax = plot_table1(table)
         png, pdf = save_figure(ax.figure, out, "table1_questionnaire")
         markdown = out / "table1_questionnaire.md"

@@ -31,12 +31,16 @@ SCALE_NAMES: dict[str, str] = {
 def items_frame(items: pd.DataFrame | Iterable[object]) -> pd.DataFrame:
     """Questionnaire items as a frame with columns id, text, scale, reverse (input order).
 
-    items: a frame with those columns, or mappings / objects with those keys or attributes
-    (e.g. the protocol's parsed items).
+    items: a frame with those columns, a ``Questionnaire``, or mappings / objects with those
+    keys or attributes (e.g. the protocol's parsed items).
     """
     if isinstance(items, pd.DataFrame):
         frame = items.copy()
     else:
+        # A ``study.questionnaire.items.Questionnaire`` holds its items in ``.items``.
+        inner = getattr(items, "items", None)
+        if isinstance(inner, (tuple, list)):
+            items = inner
         rows = []
         for item in items:
             if isinstance(item, Mapping):

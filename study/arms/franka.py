@@ -330,7 +330,10 @@ class FrankaArm:
         with self._lock:
             self._closing = True
         self._join_thread()
-        self._robot = None
+        with self._lock:
+            self._mode = _Mode.DISCONNECTED
+            self._robot = None
+            self._new_sample.notify_all()
         sys.setswitchinterval(self._switch_interval)
 
     # ------------------------------------------------------------------ extras
@@ -376,6 +379,10 @@ class FrankaArm:
             )  # fmt: skip
             model = robot.load_model()
             first = robot.read_once()
+            if first.robot_mode == franka.RobotMode.Reflex:
+                # a reflex (e.g. after a collision) latches until it is acknowledged
+                robot.automatic_error_recovery()
+                first = robot.read_once()
         except RuntimeError as error:  # NetworkException, CommandException, ...
             raise ConnectionError(
                 f"cannot connect to the Franka at {self.config.robot_ip}: {error}"
@@ -648,3 +655,15 @@ def move_to(arm: ArmBackend, q_goal: np.ndarray, *, stiffness: np.ndarray,
         if s >= 1.0 and (np.all(np.abs(state.q - q_goal) < tolerance)
                          or state.time - t0 > duration + settle_time):
             return state
+
+
+def prepare_for_trial(arm: FrankaArm, start: np.ndarray, *, max_speed: float = 0.3,
+                      tolerance: float = 0.02) -> ArmState:
+    """Before each trial on the real arm: clear the previous trial's stop (reconnecting if
+    the link had dropped) and move to ``start`` (dof,) slowly with the hold gains.
+    Raises ConnectionError if the robot is unreachable, RuntimeError if it stops."""
+    if arm.read().stopped:
+        arm.recover()
+    return move_to(arm, start, stiffness=np.array(arm.config.stiffness),
+                   damping=np.array(arm.config.damping), max_speed=max_speed,
+                   tolerance=tolerance)

@@ -21,6 +21,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("sessions", type=Path, help="sessions folder (with sub-<id>/ folders)")
     parser.add_argument("--out", type=Path, required=True, help="report folder to write")
     parser.add_argument(
+        "--protocol",
+        type=Path,
+        help="score the questionnaire with this protocol's items (default: the protocol "
+        "file the sessions name, when found unchanged)",
+    )
+    parser.add_argument(
         "--bin-width", type=float, default=0.1, help="time bin of DotAvg / Fig. 6 in s (0.1)"
     )
     parser.set_defaults(func=run)
@@ -33,10 +39,18 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"sessions folder {args.sessions} does not exist")
     if args.bin_width <= 0:
         raise UsageError(f"--bin-width must be positive, got {args.bin_width}")
+    questionnaire = None
+    if args.protocol is not None:
+        from study.design import load_design
+
+        if not args.protocol.is_file():
+            raise UsageError(f"--protocol {args.protocol} does not exist")
+        questionnaire = load_design(args.protocol).questionnaire
     page = write_report(
         args.sessions,
         args.out,
         bin_width=args.bin_width,
+        questionnaire=questionnaire,
         generated_by=f"phri-study {__version__} (phri report {args.sessions})",
     )
     print(f"report: {page}")

@@ -48,6 +48,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pace", type=float, default=None,
                         help="run a simulated arm at PACE x wall-clock speed (1 = real time; "
                              "default: as fast as possible)")
+    parser.add_argument("--max-attempts", type=int, default=3,
+                        help="attempts of one trial in a row before the session stops "
+                             "(default 3)")
     parser.add_argument("--no-console", action="store_true",
                         help="plain line output instead of the live console")
 
@@ -74,11 +77,12 @@ def _run(args: argparse.Namespace, design, store: SessionStore, session) -> int:
 
     backends = make_backends(design, arm=args.arm, human=args.human, pace=args.pace)
     # The live view needs a terminal; otherwise (or with --no-console) one line per trial.
-    console = ExperimenterConsole(live=False if args.no_console else None)
+    console = ExperimenterConsole(live=False if args.no_console else None,
+                                  confirm_instructions=not args.human.startswith("simulated"))
     try:
         outcome = run_session(design, session, backends=backends,
                               respondent=_respondent(args, design, session), console=console,
-                              store=store)
+                              store=store, max_attempts=args.max_attempts)
     except SessionStopped as error:
         print(f"session stopped: {error}", file=sys.stderr)
         return 3

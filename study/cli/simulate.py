@@ -4,9 +4,11 @@ through the session runner, in parallel worker processes, with a progress bar.""
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from study.design import load_design
+from study.runner import SessionStopped
 from study.simulate import simulate_study
 
 
@@ -21,6 +23,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--human", default="simulated:noisy",
                         help="simulated:optimal|noisy|biased (default simulated:noisy)")
+    parser.add_argument("--max-attempts", type=int, default=5,
+                        help="attempts of one trial in a row (safety stops are repeated) "
+                             "before the study stops (default 5)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -29,8 +34,13 @@ def run(args: argparse.Namespace) -> int:
     design = load_design(args.protocol)
     participants = design.participants if args.participants is None else args.participants
     start = time.perf_counter()
-    out = simulate_study(design, participants=participants, out=args.out, seed=args.seed,
-                         jobs=args.jobs, progress=not args.no_progress, human=args.human)
+    try:
+        out = simulate_study(design, participants=participants, out=args.out, seed=args.seed,
+                             jobs=args.jobs, progress=not args.no_progress, human=args.human,
+                             max_attempts=args.max_attempts)
+    except SessionStopped as error:
+        print(f"phri simulate: stopped: {error}", file=sys.stderr)
+        return 3
     elapsed = time.perf_counter() - start
     print(f"simulated {participants} participants into {out} in {elapsed:.1f} s "
           f"({args.jobs} job(s))")

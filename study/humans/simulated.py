@@ -55,9 +55,9 @@ class PersonParameters:
     """
 
     force_gain: float = 400.0
-    torque_gain: float = 4.0
+    torque_gain: float = 10.0
     max_force: float = 30.0
-    max_torque: float = 2.0
+    max_torque: float = 5.0
     position_margin: float = 0.03
     tilt_margin: float = 0.12
     noise_force: float = 0.0

@@ -26,6 +26,7 @@ failed here; ours is tested against finite differences in tests/robot/test_featu
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -252,7 +253,8 @@ class FeatureSet:
     """A named, ordered tuple of features evaluated together (one kinematics pass).
 
     ``names`` may contain "efficiency", "table", "cup" and "person"; results follow that
-    order. Holds a Pinocchio workspace, so one instance must not be shared across threads.
+    order. Each thread gets its own Pinocchio workspace, so one instance may be shared (the
+    trial loop evaluates Phi while a worker thread replans).
     """
 
     def __init__(self, scene: Scene, names: Sequence[str]):
@@ -265,10 +267,14 @@ class FeatureSet:
         self.scene = scene
         self.names = names
         self._hand = {name: make_feature(scene, name) for name in names if name != "efficiency"}
-        self._data = scene.pin_model.createData()
+        self._local = threading.local()
 
     def kinematics(self, waypoints: np.ndarray, *, jacobians: bool = True) -> HandKinematics:
-        return hand_kinematics(self.scene, waypoints, jacobians=jacobians, pin_data=self._data)
+        """Hand kinematics at every waypoint (N, dof), in this thread's workspace."""
+        data = getattr(self._local, "data", None)
+        if data is None:
+            data = self._local.data = self.scene.pin_model.createData()
+        return hand_kinematics(self.scene, waypoints, jacobians=jacobians, pin_data=data)
 
     def evaluate(self, waypoints: np.ndarray) -> np.ndarray:
         """Phi(xi), (F,), for waypoints (N, dof)."""

@@ -37,7 +37,9 @@ class PlannerOptions:
     table_penalty, goal_penalty: weights of the two quadratic penalties; max_iterations:
     iterations per plan; gradient_tolerance: max-abs projected gradient at which a plan
     counts as converged; method: "newton" (projected Newton with the exact Hessian, the
-    default) or "lbfgsb" (scipy's L-BFGS-B with the analytic gradient).
+    default) or "lbfgsb" (scipy's L-BFGS-B with the analytic gradient); keep_hessian: the
+    Newton solver evaluates and keeps the Hessian at each optimum, so that
+    ``feature_jacobian`` of the latest plan costs one linear solve (about 10% of a replan).
     """
 
     clearance: float = 0.12
@@ -46,6 +48,7 @@ class PlannerOptions:
     max_iterations: int = 200
     gradient_tolerance: float = 1e-8
     method: str = "newton"
+    keep_hessian: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in ("newton", "lbfgsb"):
@@ -63,7 +66,8 @@ class ArmPlanner:
     order (theta follows it); n_waypoints: N; horizon: duration T (s) of every plan;
     efficiency_weight: the fixed weight of the efficiency term (the study: 1).
 
-    Not thread-safe (it keeps a Pinocchio workspace).
+    Plan from one thread at a time (the solver keeps its last optimum for
+    ``feature_jacobian``); ``feature_set`` may be used from any thread.
     """
 
     def __init__(
@@ -120,6 +124,9 @@ class ArmPlanner:
         self._efficiency_hessian = (
             2.0 * self.efficiency_weight * np.kron(laplacian, np.eye(dof))
         )
+        # C couples only neighbouring waypoints: its Hessian is block tridiagonal, a band
+        # of half-width 2 dof - 1 (kept when variables at bounds are removed)
+        self._bandwidth = 2 * dof - 1
         self._optimum_cache: tuple | None = None
         self._goal_configuration: np.ndarray | None = None
 
@@ -157,12 +164,16 @@ class ArmPlanner:
         damping = 0.0
         trace = [self._value(x, theta)]
         for iteration in range(options.max_iterations):
-            hessian, gradient, feature_gradients, value = self._hessian(x, theta)
+            waypoints = self._waypoints(x)
+            kin = self.feature_set.kinematics(waypoints)
+            value, full_gradient, _ = self._cost(waypoints, theta, kin, order=1)
+            gradient = full_gradient[self._rows].ravel()
             if self._projected_gradient_norm(x, gradient) <= options.gradient_tolerance:
-                # kept for feature_jacobian: the Hessian at this optimum is already paid for
-                self._optimum_cache = (x.copy(), theta.copy(), hessian, gradient,
-                                       feature_gradients)  # fmt: skip
+                # kept for feature_jacobian (Eq. 8 at this optimum then costs one solve)
+                second_order = self._hessian(x, theta, kin) if options.keep_hessian else None
+                self._optimum_cache = (x.copy(), theta.copy(), kin, second_order)
                 return x, iteration, trace
+            hessian = self._hessian(x, theta, kin)[0]
             # epsilon-active set (Bertsekas): variables within eps of a bound that the
             # gradient pushes into it take a scaled gradient step (the projection puts them
             # on the bound); the others a Newton step. Without the eps a variable next to
@@ -172,7 +183,7 @@ class ArmPlanner:
                 (x >= self._upper - eps) & (gradient < 0)
             )
             free = ~held
-            h_free = hessian[np.ix_(free, free)]
+            band_free = _band(hessian[np.ix_(free, free)], self._bandwidth)
             g_free = gradient[free]
             diagonal = np.diag(hessian)
             scale = max(1.0, float(np.max(np.abs(diagonal))))
@@ -180,14 +191,14 @@ class ArmPlanner:
             accepted = False
             while not accepted and damping <= 1e8 * scale:
                 try:
-                    factor = scipy.linalg.cho_factor(
-                        h_free + damping * np.eye(h_free.shape[0]), check_finite=False
-                    )
+                    factor = _banded_cholesky(band_free, damping)
                 except scipy.linalg.LinAlgError:
                     damping = max(10 * damping, 1e-6 * scale)
                     continue
                 direction = np.zeros_like(x)
-                direction[free] = -scipy.linalg.cho_solve(factor, g_free, check_finite=False)
+                direction[free] = -scipy.linalg.cho_solve_banded(
+                    (factor, False), g_free, check_finite=False
+                )
                 direction[held] = held_step
                 step = 1.0
                 for _ in range(6):
@@ -228,25 +239,37 @@ class ArmPlanner:
         )  # fmt: skip
         return result.x, int(result.nit), trace
 
-    def feature_jacobian(self, plan: Plan) -> np.ndarray:
+    def feature_jacobian(self, plan: Plan, *, reuse_solver_hessian: bool = True) -> np.ndarray:
         """J[:, i] = d Phi(xi*(theta)) / d theta_i (F, F) by implicit differentiation (Eq. 8).
 
         At the optimum grad C = 0 on the free variables, so d xi*/d theta = -H^-1 G with H
         the exact Hessian of C and G[:, i] = d Phi_i / d xi; J = -G^T H^-1 G. Variables at an
         active joint-limit bound stay there (d xi = 0) and are left out of the system.
+        When ``plan`` is this planner's latest optimum the Hessian its solver evaluated
+        there (``PlannerOptions.keep_hessian``) is reused; ``reuse_solver_hessian=False``
+        recomputes kinematics and Hessian.
         """
         x = self._variables(plan.trajectory.waypoints)
         theta = self._check_theta(plan.theta)
         cached = self._optimum_cache
-        if cached is not None and np.array_equal(cached[0], x) and np.array_equal(cached[1], theta):
-            hessian, gradient, feature_gradients = cached[2:]  # the solver's last Hessian
+        if (
+            reuse_solver_hessian
+            and cached is not None
+            and np.array_equal(cached[0], x)
+            and np.array_equal(cached[1], theta)
+        ):
+            kin, second_order = cached[2:]  # what the solver evaluated at this optimum
         else:
-            hessian, gradient, feature_gradients, _ = self._hessian(x, theta)
+            kin, second_order = None, None
+        if second_order is None:
+            second_order = self._hessian(x, theta, kin)
+        hessian, gradient, feature_gradients, _ = second_order
         free = ~self._active_bounds(x, gradient)
         h = hessian[np.ix_(free, free)]
         g = feature_gradients[free]  # (n_free, F)
         try:
-            solved = scipy.linalg.cho_solve(scipy.linalg.cho_factor(h, check_finite=False), g)
+            factor = _banded_cholesky(_band(h, self._bandwidth), 0.0)
+            solved = scipy.linalg.cho_solve_banded((factor, False), g, check_finite=False)
         except scipy.linalg.LinAlgError:  # not a strict minimum: least-squares answer
             solved = np.linalg.lstsq(h, g, rcond=None)[0]
         return -g.T @ solved
@@ -331,11 +354,12 @@ class ArmPlanner:
         kin = self.feature_set.kinematics(waypoints, jacobians=False)
         return self._cost(waypoints, theta, kin, order=0)[0]
 
-    def _hessian(self, x: np.ndarray, theta: np.ndarray):
+    def _hessian(self, x: np.ndarray, theta: np.ndarray, kin: HandKinematics | None = None):
         """Exact Hessian of C over the free variables (n, n), its gradient (n,), the
-        learned features' gradients (n, F) and C."""
+        learned features' gradients (n, F) and C (``kin``: the kinematics at x, if known)."""
         waypoints = self._waypoints(x)
-        kin = self.feature_set.kinematics(waypoints)
+        if kin is None:
+            kin = self.feature_set.kinematics(waypoints)
         value, gradient, (blocks, feature_gradients) = self._cost(
             waypoints, theta, kin, order=2
         )
@@ -446,3 +470,21 @@ class ArmPlanner:
                 f"{self.feature_names}, got {theta}"
             )
         return theta
+
+
+def _band(matrix: np.ndarray, bandwidth: int) -> np.ndarray:
+    """Upper banded storage (bandwidth + 1, n) of a symmetric matrix (LAPACK's layout)."""
+    n = matrix.shape[0]
+    band = np.zeros((bandwidth + 1, n))
+    for offset in range(min(bandwidth, n - 1) + 1):
+        band[bandwidth - offset, offset:] = np.diagonal(matrix, offset)
+    return band
+
+
+def _banded_cholesky(band: np.ndarray, damping: float) -> np.ndarray:
+    """Cholesky factor of (banded matrix + damping I); raises LinAlgError if not positive
+    definite."""
+    if damping:
+        band = band.copy()
+        band[-1] += damping
+    return scipy.linalg.cholesky_banded(band, lower=False, check_finite=False)

@@ -30,10 +30,11 @@ import pinocchio as pin
 
 TIMESTEP = 1e-3  # s; the control loop runs at 1 kHz
 TABLE_HEIGHT = 0.0  # m; the robot base stands on the table top
-# Table top: x from -0.35 to 1.05 m, y from -0.9 to 0.9 m; 0.75 m above the floor.
-TABLE_CENTER_XY = (0.35, 0.0)
-TABLE_HALF_SIZE = (0.7, 0.9, 0.375)
-PERSON_POSITION = (0.65, -0.75, TABLE_HEIGHT)  # where the participant stands (horizontal)
+# Table top: x from -0.35 to 1.05 m, y from -0.5 to 0.9 m; 0.75 m above the floor.
+TABLE_CENTER_XY = (0.35, 0.2)
+TABLE_HALF_SIZE = (0.7, 0.7, 0.375)
+# where the participant stands, beside the table's -y edge (x, y matter; z = table top)
+PERSON_POSITION = (0.65, -0.75, TABLE_HEIGHT)
 
 # The cup: a 0.12 kg cylinder of radius 4 cm and height 10 cm, grasped 1 cm below its rim.
 CUP_MASS = 0.12
@@ -59,7 +60,8 @@ class _RobotSpec:
     armature: float  # kg m^2 reflected rotor inertia per joint, in both engines
     damping: float  # N m s / rad viscous joint damping, in both engines
     home: tuple[float, ...]  # rad, cup upright in front of the robot
-    capsule_radius: tuple[float, ...] = ()  # per link with capsules (mesh_dir None)
+    # capsule radius (m) per link when meshes are replaced (mesh_dir None); others 1 cm
+    capsule_radius: tuple[tuple[str, float], ...] = ()
 
 
 _PANDA = _RobotSpec(
@@ -90,7 +92,11 @@ _JACO = _RobotSpec(
     armature=0.05,
     damping=0.5,
     home=(-1.571, 3.495, 1.773, 3.142, 1.722, 0.0),
-    capsule_radius=(0.045, 0.045, 0.04, 0.035, 0.03, 0.03, 0.03),
+    capsule_radius=(
+        ("j2s6s200_link_base", 0.045), ("j2s6s200_link_1", 0.045), ("j2s6s200_link_2", 0.04),
+        ("j2s6s200_link_3", 0.035), ("j2s6s200_link_4", 0.03), ("j2s6s200_link_5", 0.03),
+        ("j2s6s200_link_6", 0.03),
+    ),
 )
 
 ROBOTS: dict[str, _RobotSpec] = {"panda": _PANDA, "jaco": _JACO}
@@ -310,14 +316,16 @@ def _build(robot: str) -> Scene:
 
     mj_spec = mujoco.MjSpec.from_string(_mujoco_urdf_text(robot))
     mj_spec.option.timestep = TIMESTEP
+    # the URDF's visuals are already gone; keep the non-colliding geoms added below
+    mj_spec.compiler.discardvisual = False
     mj_spec.modelname = f"phri_{robot}"
     for geom in mj_spec.geoms:
         geom.contype, geom.conaffinity = _ROBOT_GEOM["contype"], _ROBOT_GEOM["conaffinity"]
     if spec.mesh_dir is None:
-        radii = iter(spec.capsule_radius)
+        radii = dict(spec.capsule_radius)
         for link, segments in _capsules(robot).items():
             body = mj_spec.body(link)
-            radius = next(radii, 0.03)
+            radius = radii.get(link, 0.01)  # the fingers are thin
             for end in segments:
                 body.add_geom(
                     type=mujoco.mjtGeom.mjGEOM_CAPSULE,
@@ -335,11 +343,19 @@ def _build(robot: str) -> Scene:
         pos=[*TABLE_CENTER_XY, TABLE_HEIGHT - TABLE_HALF_SIZE[2]],
         rgba=[0.6, 0.45, 0.3, 1], **_WORLD_GEOM,
     )  # fmt: skip
-    world.add_site(
-        name="person", pos=list(PERSON_POSITION), type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-        size=[0.2, 0.9, 0], rgba=[0.2, 0.5, 0.9, 0.4],
+    world.add_site(name="person", pos=list(PERSON_POSITION), size=[0.03, 0, 0],
+                   rgba=[0.2, 0.5, 0.9, 1])  # fmt: skip
+    floor_z = TABLE_HEIGHT - 2 * TABLE_HALF_SIZE[2]
+    world.add_geom(  # the participant's body, for the eye only (no contacts)
+        name="person_body", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[0.18, 0, 0],
+        fromto=[*PERSON_POSITION[:2], floor_z + 0.2, *PERSON_POSITION[:2], floor_z + 1.55],
+        rgba=[0.2, 0.5, 0.9, 0.35], contype=0, conaffinity=0, group=1, mass=0,
     )  # fmt: skip
-    mj_spec.body("cup").add_site(name="hand", size=[0.01, 0, 0])
+    world.add_light(name="top", pos=[0.3, 0, 2.5], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
+    cup_body = mj_spec.body("cup")
+    for geom in cup_body.geoms:
+        geom.rgba = [0.95, 0.95, 0.9, 1]
+    cup_body.add_site(name="hand", size=[0.01, 0, 0])
     for joint_spec in mj_spec.joints:
         joint_spec.damping = [spec.damping, 0.0, 0.0]  # MuJoCo 4: polynomial damping
         joint_spec.armature = spec.armature

@@ -5,20 +5,22 @@ re-posed for the Panda and the JACO2 of ``scene`` (the JACO2 7-DoF angles of the
 fit them). Engineer-facing defaults; the protocol TOML copies them.
 
 Every task carries the cup to a place on the table (hand 0.13 m above it, so the cup's
-bottom is 4 cm above the table top; the planner's clearance is 0.12 m):
-- familiarisation: from a "shelf" pose (hand at (0.25, -0.5, 0.55) m, JACO (0.22, -0.45,
-  0.5) m, cup upright) to a place at (0.5, 0.3, 0.13) m. Panda: the goal is an upright inverse-kinematics solution on another
-  wrist branch, so the default (theta0) trajectory swings the cup to about 31 degrees tilt
-  mid-task while theta* = (cup 1, table 0) keeps it within 2 degrees ("the robot did not
-  initially care about tilting the cup mid-task", paper 4.6). JACO: its 6 joints leave no
-  such branch, so its familiarisation starts with the cup tilted by 34 degrees instead.
+bottom is 4 cm above the table top; the planner's clearance is 0.12 m). Hand positions in
+metres, world frame; the participant stands at (0.65, -0.75).
+- familiarisation: from a "shelf" pose (hand at (0.25, -0.5, 0.55); JACO (0.22, -0.45, 0.5))
+  to a place at (0.5, 0.3, 0.13). Panda: the goal is an upright inverse-kinematics solution
+  on another wrist branch, so the default (theta0) trajectory swings the cup to about 31
+  degrees tilt mid-task while theta* = (cup 1, table 0) keeps it within 2 degrees ("the
+  robot did not initially care about tilting the cup mid-task", paper 4.6). JACO: its six
+  joints leave no such branch, so its familiarisation starts with the cup tilted instead.
 - one_feature (Task 1): from a hand-over pose near the participant (hand at
-  (0.42, -0.45, 0.45) m, JACO (0.40, -0.46, 0.38) m, within 0.4 m of them, cup upright) to a
-  joint goal at (0.45, 0.42, 0.13) m. theta0 = (0, 0) is the straight joint-space line, visibly too high (mean hand
-  height about 0.29 m); theta* = (cup 0, table 1) drops to the 0.12 m clearance at once.
-- two_feature (Task 2): the same hand-over position with the cup tilted by about 34 degrees
-  (Panda joint 6, JACO joint 5 turned by 0.6 rad, the analogue of the study's joint 7 at 200
-  degrees), and a hand-position goal at the same place; theta* = (cup 1, table 1).
+  (0.42, -0.45, 0.45); JACO (0.40, -0.46, 0.38): its reach with an upright cup is shorter;
+  within 0.4 m of the person, cup upright) to a joint goal with the hand at
+  (0.45, 0.42, 0.13). theta0 = (0, 0) plans the straight joint-space line, visibly too high
+  (mean hand height about 0.27 m); theta* = (cup 0, table 1) drops to the clearance at once.
+- two_feature (Task 2): the same hand-over pose with the cup tilted by about 34 degrees
+  (Panda joint 6, JACO joint 5 turned by 0.6 rad: the analogue of the study's joint 7 at
+  200 degrees) and a hand-position goal at the same place; theta* = (cup 1, table 1).
 """
 
 from __future__ import annotations

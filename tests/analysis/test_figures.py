@@ -311,3 +311,12 @@ def test_write_paper_figures_writes_png_and_pdf(frames, tmp_path):
 def test_figures_without_questionnaire_or_series_are_skipped_not_faked(frames, tmp_path):
     written = write_paper_figures(StudyFrames(measures=frames["measures"]), tmp_path)
     assert set(written) == {"fig5_final_weights", "fig7_away_undoing"}
+
+
+def test_table1_accepts_the_protocols_questionnaire_object(frames):
+    from study.questionnaire.items import Questionnaire, QuestionnaireItem
+
+    questionnaire = Questionnaire(items=tuple(QuestionnaireItem(**item) for item in ITEMS))
+    from_object = table1.table1_frame(questionnaire, frames["reliability"])
+    from_dicts = table1.table1_frame(ITEMS, frames["reliability"])
+    pd.testing.assert_frame_equal(from_object, from_dicts)

@@ -200,6 +200,7 @@ def test_unreadable_and_duplicate_recordings_are_listed_with_warnings(sessions, 
     reasons = dict(zip(study.excluded["path"].map(lambda p: Path(p).name),
                        study.excluded["reason"], strict=True))
     assert reasons["notes.mcap"].startswith("unreadable")
+    assert str(study.trials["trial"].dtype) == "Int64" and study.trials["trial"].isna().sum() == 1
     assert reasons["z-copy.mcap"] == "duplicate of trial-01_all_at_once_one_feature_1.mcap"
     assert len(study.trial_logs) == 8
 
@@ -227,3 +228,16 @@ def test_missing_folder_and_bad_series_are_clear_errors(tmp_path) -> None:
         load_sessions(tmp_path / "nowhere")
     with pytest.raises(ValueError, match=r"unknown series \['forces'\]"):
         load_sessions(tmp_path, series=("forces",))
+
+
+def test_a_malformed_record_makes_the_file_unreadable_by_name(tmp_path, design) -> None:
+    slot = trial_plan(design, 0)[1]
+    path = tmp_path / "trial.mcap"
+    with McapRecorder(path, slot_info(design, "P01", slot, 1)) as recorder:
+        play(recorder, 1, samples=5, end=False)
+        recorder._string("/update", recorder._ns(0.05), {"time": 0.05})  # a foreign writer
+        recorder.trial_end(0.05, status="complete", phi_executed=[0, 0],
+                           phi_final_plan=[0, 0], phi_ideal=[0, 0])
+    with pytest.raises(ValueError, match=r"trial.mcap: a JSON record lacks or mistypes"):
+        read_recording(path)
+

@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import json
+import warnings
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -16,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from figures_synthetic import ITEMS, measures, reliability, scale_scores, theta_series, tukey
-from report_sessions import record_sessions
+from report_sessions import PROTOCOL, record_sessions
 
 from analysis.figures.paper import StudyFrames, write_paper_figures
 from analysis.report import (
@@ -101,8 +102,10 @@ def report(recorded, tmp_path_factory) -> Path:
     root, _ = recorded
     out = tmp_path_factory.mktemp("report") / "out"
     # The loader's warning about the aborted attempt reaches the terminal, not only the page.
-    with pytest.warns(UserWarning, match="aborted"):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         assert main(["report", str(root), "--out", str(out)]) == 0
+    assert any("aborted: experimenter" in str(w.message) for w in caught)
     return out / "index.html"
 
 
@@ -249,3 +252,69 @@ def test_phri_figures_from_sessions_prints_every_figure(recorded, tmp_path, caps
     for name in ("fig5_final_weights", "fig6_dot_over_time", "fig7_away_undoing"):
         assert str(tmp_path / "f" / f"{name}.png") in out
         assert (tmp_path / "f" / f"{name}.pdf").is_file()
+
+
+def test_paper_sim2d_figures_are_written(tmp_path):
+    from study.cli.figures import _sim2d_figure
+
+    png, pdf = _sim2d_figure(tmp_path, "noisy", 3, 0)
+    assert png == tmp_path / "fig3_sim2d_noisy.png" and png.read_bytes()[:4] == b"\x89PNG"
+    assert pdf.read_bytes()[:5] == b"%PDF-"
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_phri_figures_paper_regenerates_every_figure(tmp_path, capsys):
+    """The whole command on a small simulated study (MuJoCo arm, simulated participants)."""
+    out = tmp_path / "paper"
+    args = ["figures", "--paper", "--out", str(out), "--participants", "2", "--sim2d-runs", "5"]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    for name in (
+        "fig2_sim2d_optimal",
+        "fig3_sim2d_noisy",
+        "fig5_final_weights",
+        "fig6_dot_over_time",
+        "fig7_away_undoing",
+        "table1_questionnaire",
+    ):
+        for suffix in (".png", ".pdf"):
+            assert str(out / "figures" / f"{name}{suffix}") in printed
+            assert (out / "figures" / f"{name}{suffix}").is_file()
+    assert_self_contained(out / "index.html")
+    # Again: the complete simulated sessions are kept, not re-simulated.
+    before = sorted(p.stat().st_mtime_ns for p in (out / "sessions").rglob("*.mcap"))
+    assert main(args) == 0
+    assert sorted(p.stat().st_mtime_ns for p in (out / "sessions").rglob("*.mcap")) == before
+
+
+def test_unscored_questionnaire_is_said_and_protocol_option_scores_it(recorded, tmp_path):
+    """When the protocol named by the sessions has changed since recording, the loader does
+    not trust its questionnaire: the report says so (and drops Table 1 and the scale), and
+    ``--protocol`` scores the answers with a given file."""
+    import shutil
+
+    root, _ = recorded
+    copy = tmp_path / "sessions"
+    shutil.copytree(root, copy)
+    for manifest_path in copy.glob("sub-*/session.json"):
+        manifest = json.loads(manifest_path.read_text())
+        manifest["protocol"]["sha256"] = "f" * 64  # as if the protocol file changed since
+        manifest_path.write_text(json.dumps(manifest))
+    out = tmp_path / "report"
+    (out / "figures").mkdir(parents=True)
+    stale = out / "figures" / "table1_questionnaire.png"
+    stale.write_bytes(b"old")
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        assert main(["report", str(copy), "--out", str(out)]) == 0
+    text = " ".join(parse(out / "index.html").text)
+    assert "not scored" in text and "--protocol" in text
+    assert "table1" not in parse(out / "index.html").tables
+    assert not stale.exists()  # a Table 1 of an earlier run no longer lies around
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        assert main(["report", str(copy), "--out", str(out), "--protocol", str(PROTOCOL)]) == 0
+    parsed = assert_self_contained(out / "index.html")
+    assert "table1" in parsed.tables and "reliability" in parsed.tables
+    assert (out / "figures" / "table1_questionnaire.png").is_file()

@@ -8,16 +8,19 @@ physics step and publishes the simulator's ground truth (time, q, hand point) ba
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import os
 import socket
 import subprocess
 import sys
 import time
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from multiprocessing import shared_memory
 
 import numpy as np
+import pytest
 
 HOST = "127.0.0.1"
 PORT = 1337  # libfranka's fixed command port
@@ -31,6 +34,29 @@ _Q = slice(7, 14)  # out: joint angles, rad
 _TCP = slice(14, 17)  # out: TCP position in the world, m
 _ALIVE = 17  # out: steps taken
 _SLOTS = 18
+
+
+INSTALL_HINT = "pip install 'phri-study[franka]' (pylibfranka>=0.21.3, franky-sim>=1.0.4)"
+
+
+def franka_required() -> bool:
+    """CI=true or PHRI_REQUIRE_FRANKA=1: a missing Franka stack fails instead of skipping."""
+    return os.environ.get("CI", "").lower() == "true" or os.environ.get(
+        "PHRI_REQUIRE_FRANKA") == "1"
+
+
+def require_franka_stack() -> None:
+    """Fail (CI) or skip loudly (elsewhere) when pylibfranka or franky-sim is missing."""
+    missing = [name for name in ("pylibfranka", "franky_sim")
+               if importlib.util.find_spec(name) is None]
+    if not missing:
+        return
+    message = f"Franka tests need {', '.join(missing)}: {INSTALL_HINT}"
+    if franka_required():
+        pytest.fail(message + " [required here: CI=true or PHRI_REQUIRE_FRANKA=1]",
+                    pytrace=False)
+    warnings.warn(message, stacklevel=2)
+    pytest.skip(message)
 
 
 @dataclass

@@ -131,9 +131,10 @@ def test_implicit_jacobian_without_the_solver_cache_and_at_active_joint_limits()
     assert plan.converged
     assert np.sum(np.isclose(plan.trajectory.waypoints[:, 1], upper[1])) >= 1
     reference = _central_jacobian(planner, plan)
-    planner.plan(np.array([0.0, 0.0]))  # overwrite the cached optimum
-    implicit = planner.feature_jacobian(plan)
+    implicit = planner.feature_jacobian(plan, reuse_solver_hessian=False)
     np.testing.assert_allclose(implicit, reference, atol=1e-5 * np.abs(reference).max())
+    planner.plan(np.array([0.0, 0.0]))  # another optimum in the solver's cache
+    np.testing.assert_allclose(planner.feature_jacobian(plan), implicit, atol=1e-12)
 
 
 def test_warm_start_needs_fewer_iterations_and_finds_the_same_plan():

@@ -56,6 +56,27 @@ def test_engines_agree_on_hand_pose_and_mass_matrix(robot):
 
 
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
+def test_forward_dynamics_agree_with_damping_armature_and_motor_torques(robot):
+    # MuJoCo's qacc (motors, gravity, damping, armature) = Pinocchio's ABA of the same
+    scene = load_scene(robot)
+    mj_data = mujoco.MjData(scene.mj_model)
+    pin_data = scene.pin_model.createData()
+    rng = np.random.default_rng(8)
+    compared = 0
+    for q in _random_q(scene, rng, 100):
+        dq = rng.uniform(-1, 1, scene.dof)
+        tau = rng.uniform(-1, 1, scene.dof) * scene.torque_limits
+        mj_data.qpos[:], mj_data.qvel[:], mj_data.ctrl[:] = q, dq, tau
+        mujoco.mj_forward(scene.mj_model, mj_data)
+        if mj_data.nefc:  # a contact or joint limit is active: not free-space dynamics
+            continue
+        compared += 1
+        qdd = pin.aba(scene.pin_model, pin_data, to_pin_q(scene, q), dq, tau - scene.damping * dq)
+        np.testing.assert_allclose(mj_data.qacc, qdd, atol=1e-9 * max(1.0, np.abs(qdd).max()))
+    assert compared > 50
+
+
+@pytest.mark.parametrize("robot", ROBOT_NAMES)
 def test_scene_steps_one_second_under_random_torques_without_warnings(robot):
     scene = load_scene(robot)
     model = scene.mj_model

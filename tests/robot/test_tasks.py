@@ -76,6 +76,10 @@ def test_initial_trajectory_is_visibly_too_high_and_tilted_in_task_two(robot):
         low, _ = _profile(scene, ideal)
         assert high - low > 0.12, (name, high, low)  # mean hand height, metres
         assert ideal.features[1] < 0.6 * initial.features[1]  # table feature
+        for plan in (initial, ideal):  # the study's 20 s horizon keeps speeds moderate
+            steps = np.diff(plan.trajectory.waypoints, axis=0)
+            speed = np.abs(steps / np.diff(plan.trajectory.times)[:, None])
+            assert np.all(speed < 0.7 * scene.velocity_limits), name
         if name == "two_feature":
             assert initial.features[0] > 20 * ideal.features[0]  # the cup stays tilted
             assert initial.features[0] > 0.5

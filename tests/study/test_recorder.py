@@ -306,6 +306,18 @@ def test_exception_inside_the_context_aborts_and_keeps_the_data(tmp_path: Path) 
     assert rec.log.duration == pytest.approx(script.times[29], abs=1e-9)
 
 
+def test_a_trial_loop_abort_keeps_its_features_and_reason(tmp_path: Path) -> None:
+    path = tmp_path / "trial.mcap"
+    with McapRecorder(path, make_info(), start_time_ns=START_NS) as recorder:
+        Script(samples=20).play(recorder, end=False)
+        recorder.event(0.2, "safety_stop", "force_limit")
+        recorder.trial_end(0.2, status="aborted", phi_executed=[1.0, 2.0],
+                           phi_final_plan=[3.0, 4.0], phi_ideal=[5.0, 6.0])
+    rec = read_recording(path)
+    assert rec.status == "aborted" and rec.abort_reason == "safety_stop: force_limit"
+    np.testing.assert_array_equal(rec.log.phi_final_plan, [3.0, 4.0])
+
+
 def test_finish_without_trial_end_is_recorded_as_aborted(tmp_path: Path) -> None:
     path = tmp_path / "trial.mcap"
     recorder = McapRecorder(path, make_info(), start_time_ns=START_NS)

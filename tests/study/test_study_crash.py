@@ -41,7 +41,7 @@ def _salvage(path: Path) -> dict[str, int]:
     with path.open("rb") as stream:
         reader = NonSeekingReader(stream, validate_crcs=True)
         try:
-            for _schema, channel, _message in reader.iter_messages():
+            for _schema, channel, _message in reader.iter_messages(log_time_order=False):
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
         except Exception:  # the torn end of a killed writer's last chunk
             pass
@@ -60,28 +60,38 @@ def test_sigkill_mid_trial_then_resume(tmp_path):
     sessions = tmp_path / "sessions"
     folder = sessions / "sub-P01"
     child = _phri("session", "run", "--protocol", str(protocol), "--participant", "P01",
-                  "--sessions", str(sessions), "--no-console", "--pace", "6")
+                  "--sessions", str(sessions), "--no-console", "--pace", "4",
+                  "--max-attempts", "20")
     victim = None
     try:
-        deadline = time.monotonic() + 60
+        # Kill once an experimental trial's attempt has been running for 1.2 s of wall time
+        # (a finished trial takes about 5.5 s at pace 4; safety-stopped attempts are shorter
+        # and are simply waited out).
+        deadline = time.monotonic() + 90
+        seen, since = None, 0.0
         while time.monotonic() < deadline and child.poll() is None:
-            manifest = _manifest(folder)
-            running = [t for t in (manifest or {}).get("trials", [])
-                       if t["index"] >= 1 and t["status"] == "running"]
-            if running:
-                victim = running[0]
+            manifest = _manifest(folder) or {}
+            running = [(t["index"], t["attempts"][-1]["file"]) for t in
+                       manifest.get("trials", []) if t["index"] >= 1
+                       and t["status"] == "running"]
+            if not running:
+                seen = None
+            elif running[0] != seen:
+                seen, since = running[0], time.monotonic()
+            elif time.monotonic() - since > 1.2:
+                child.send_signal(signal.SIGKILL)
                 break
             time.sleep(0.05)
-        assert victim is not None, child.stderr.read() if child.poll() is not None else ""
-        time.sleep(1.5)  # well inside the trial (about 3.7 s at pace 6), > 2 flush periods
-        done_before = {t["attempts"][-1]["file"]: _sha(folder / t["attempts"][-1]["file"])
-                       for t in _manifest(folder)["trials"] if t["status"] == "complete"}
-        child.send_signal(signal.SIGKILL)
         child.wait(timeout=10)
     finally:
         if child.poll() is None:
             child.kill()
-    assert child.returncode == -signal.SIGKILL
+    assert child.returncode == -signal.SIGKILL, child.stderr.read()
+    manifest = _manifest(folder)
+    victim = manifest["trials"][seen[0]]
+    assert victim["status"] == "running" and victim["attempts"][-1]["file"] == seen[1]
+    done_before = {t["attempts"][-1]["file"]: _sha(folder / t["attempts"][-1]["file"])
+                   for t in manifest["trials"] if t["status"] == "complete"}
     assert done_before, "the familiarisation trial finished before the kill"
 
     torn = folder / victim["attempts"][-1]["file"]
@@ -90,7 +100,8 @@ def test_sigkill_mid_trial_then_resume(tmp_path):
     assert salvaged.get("/joint_states", 0) >= 50  # > 0.5 s of 100 Hz samples were synced
     assert salvaged.get("/events", 0) >= 1  # the start event (synced at once)
 
-    resume = _phri("session", "resume", "P01", "--sessions", str(sessions), "--no-console")
+    resume = _phri("session", "resume", "P01", "--sessions", str(sessions), "--no-console",
+                   "--max-attempts", "20")
     out, err = resume.communicate(timeout=120)
     assert resume.returncode == 0, err
     assert "session complete" in out
@@ -103,6 +114,10 @@ def test_sigkill_mid_trial_then_resume(tmp_path):
     kept = folder / entry["attempts"][0]["file"]
     assert kept.name.endswith(".incomplete.mcap") and kept.exists()
     assert _salvage(kept) == salvaged  # nothing lost, nothing rewritten
+    copy = folder / entry["attempts"][0]["recovered_copy"]
+    with copy.open("rb") as stream:  # a finished copy: seekable readers open it
+        counts = make_reader(stream).get_summary().statistics.channel_message_counts
+    assert sum(counts.values()) == sum(salvaged.values())
     # Every other trial: finished files, the ones from before the crash byte-identical.
     for name, digest in done_before.items():
         assert _sha(folder / name) == digest

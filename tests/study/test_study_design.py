@@ -163,3 +163,20 @@ def test_task_needs_exactly_one_goal(tmp_path):
                   "goal_position = [0.45, 0.42, 0.13]\ngoal = [0, 0, 0, 0, 0, 0, 0]")
     with pytest.raises(ValueError, match=r"tasks\.two_feature.*exactly one of goal"):
         load_design(path)
+
+
+def test_admittance_gain_scaled_to_the_study_ranges(design):
+    interaction = design.interaction
+    assert interaction.admittance_scaling == "study_ranges"
+    np.testing.assert_array_equal(interaction.reference_ranges, [1.876, 0.692])
+    # Ranges 20x and 80x the study's: mu = 0.01 * sqrt(1/20 * 1/80) = 0.01 / 40.
+    ranges = np.array([1.876 * 20, 0.692 * 80])
+    assert interaction.gain_for(ranges) == pytest.approx(0.01 / 40, rel=1e-12)
+    with pytest.raises(ValueError, match="needs feature ranges"):
+        interaction.gain_for(None)
+
+
+def test_scaling_needs_reference_ranges(tmp_path):
+    path = _write(tmp_path, PROTOCOL.read_text(), "reference_ranges = [1.876, 0.692]", "")
+    with pytest.raises(ValueError, match=r"interaction\.reference_ranges = None: required"):
+        load_design(path)

@@ -1,0 +1,140 @@
+"""Arm planner speed: warm-started replans after corrections, and the feature Jacobian by
+implicit differentiation against F + 1 re-solves, measured in the same run; plus the
+feature ranges for one-at-a-time's normalisation (engineer A's calibrate_ranges).
+
+Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_planner.py [--robot jaco]"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: 3-30x on 2 cores
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from study.robot.calibration import calibrate_ranges, product_grid
+from study.robot.planner import ArmPlanner, PlannerOptions
+from study.robot.scene import load_scene
+from study.robot.tasks import default_tasks
+
+
+def correction_sequence(rng: np.random.Generator, theta_star: np.ndarray, n: int) -> list:
+    """Weights after each of n corrections: noisy steps of 0.02-0.2 towards theta*, as the
+    study's learners (alpha = 2, |dPhi| ~ 0.01-0.1) produce them, clipped to [-1, 1]."""
+    theta, thetas = np.zeros_like(theta_star), []
+    for _ in range(n):
+        direction = theta_star - theta + rng.normal(0, 0.3, theta.shape)
+        step = rng.uniform(0.02, 0.2) * direction / max(np.linalg.norm(direction), 1e-9)
+        theta = np.clip(theta + step, -1, 1)
+        thetas.append(theta.copy())
+    return thetas
+
+
+def timed(function, *args, **kwargs):
+    start = time.perf_counter()
+    result = function(*args, **kwargs)
+    return result, time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", default="panda", choices=("panda", "jaco"))
+    parser.add_argument("--corrections", type=int, default=40)
+    args = parser.parse_args()
+    console = Console(width=200)
+    scene = load_scene(args.robot)
+    task = default_tasks(args.robot)["two_feature"]
+    rng = np.random.default_rng(0)
+    thetas = correction_sequence(rng, task.theta_star, args.corrections)
+    console.print(
+        f"{args.robot} ({scene.dof}-DoF), task two_feature (hand-position goal), "
+        f"{args.corrections} corrections, OPENBLAS_NUM_THREADS="
+        f"{os.environ['OPENBLAS_NUM_THREADS']}"
+    )
+
+    table = Table(title="replan after a correction (warm start) and d Phi / d theta; ms")
+    for column in ("N", "solver", "cold plan", "replan median", "replan p90", "iters median",
+                   "J implicit", "J implicit (new H)", "J F+1 re-solves", "ratio",
+                   "ratio (new H)", "max |J_impl - J_F+1| / max|J|"):  # fmt: skip
+        table.add_column(column, justify="right")
+    for n in (10, 20, 40):
+        for method in ("newton", "lbfgsb"):
+            if method == "lbfgsb" and n == 40:
+                continue  # minutes per sweep; the N = 10, 20 rows make the point
+            planner = ArmPlanner(
+                scene, start=task.start, goal_position=task.goal_position,
+                feature_names=task.feature_names, n_waypoints=n,
+                options=PlannerOptions(method=method, max_iterations=2000 if method ==
+                                       "lbfgsb" else 200),
+            )  # fmt: skip
+            resolver = ArmPlanner(
+                scene, start=task.start, goal_position=task.goal_position,
+                feature_names=task.feature_names, n_waypoints=n,
+                options=PlannerOptions(keep_hessian=False),
+            )  # fmt: skip
+            plan, cold = timed(planner.plan, task.theta0)
+            replans, iterations, implicit, fresh, resolved, error = [], [], [], [], [], []
+            for theta in thetas:
+                plan, seconds = timed(planner.plan, theta, warm_start=plan.trajectory)
+                replans.append(seconds)
+                iterations.append(plan.iterations)
+                if method != "newton":
+                    continue
+                jacobian, seconds = timed(planner.feature_jacobian, plan)
+                implicit.append(seconds)
+                _, seconds = timed(planner.feature_jacobian, plan, reuse_solver_hessian=False)
+                fresh.append(seconds)
+                by_replanning, seconds = timed(resolver.feature_jacobian_by_replanning, plan)
+                resolved.append(seconds)
+                error.append(np.abs(jacobian - by_replanning).max() / np.abs(jacobian).max())
+            ms = 1e3
+            row = [
+                str(n), method, f"{cold * ms:.1f}", f"{np.median(replans) * ms:.2f}",
+                f"{np.percentile(replans, 90) * ms:.2f}", f"{np.median(iterations):.0f}",
+            ]  # fmt: skip
+            if implicit:
+                row += [
+                    f"{np.median(implicit) * ms:.3f}", f"{np.median(fresh) * ms:.3f}",
+                    f"{np.median(resolved) * ms:.2f}",
+                    f"{np.median(resolved) / np.median(implicit):.0f}x",
+                    f"{np.median(resolved) / np.median(fresh):.1f}x",
+                    f"{np.median(error):.1e}",
+                ]  # fmt: skip
+            else:
+                row += ["-"] * 6
+            table.add_row(*row)
+    console.print(table)
+    console.print(
+        "Replans keep the Hessian at the optimum (PlannerOptions.keep_hessian) and 'J implicit' "
+        "reuses it; 'new H' recomputes kinematics and Hessian. The F+1 re-solves (step 1e-3, "
+        "forward differences) run on a planner that does not keep the Hessian."
+    )
+
+    features = ArmPlanner(scene, start=task.start, goal_position=task.goal_position,
+                          n_waypoints=41).feature_set  # fmt: skip
+    waypoints = np.linspace(task.start, scene.home, 41)
+    times = [timed(features.evaluate, waypoints)[1] for _ in range(200)]
+    with_gradient = [timed(features.evaluate_with_gradient, waypoints)[1] for _ in range(200)]
+    console.print(
+        f"Phi (cup, table) of a 41-waypoint trajectory (the study's 0.5 s resampling): "
+        f"{np.median(times) * 1e6:.0f} us; with its gradient "
+        f"{np.median(with_gradient) * 1e6:.0f} us"
+    )
+
+    ranges = Table(title="feature ranges for one-at-a-time (calibrate_ranges, N = 20)")
+    for column in ("task", "grid", "cup range", "table range", "seconds"):
+        ranges.add_column(column, justify="right")
+    for name, spec in default_tasks(args.robot).items():
+        for label, grid in (("{-1..1}^2 (study)", product_grid(2)),
+                            ("{0, .5, 1}^2", product_grid(2, values=(0.0, 0.5, 1.0)))):  # fmt: skip
+            result, seconds = timed(calibrate_ranges, spec.planner(scene), weight_grid=grid)
+            ranges.add_row(name, label, f"{result[0]:.3f}", f"{result[1]:.3f}", f"{seconds:.2f}")
+    console.print(ranges)
+
+
+if __name__ == "__main__":
+    main()

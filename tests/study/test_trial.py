@@ -1,0 +1,147 @@
+"""The headless trial: it runs, learns, records, stops safely; and the paper's finding."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from analysis.metrics import compute_measures
+from study.arms.base import StopReason
+from study.cli import main
+from study.trial import build_simulated_trial, run_trial
+
+
+@pytest.fixture(scope="module")
+def optimal_two_feature():
+    trial = build_simulated_trial("panda", "two_feature", "one_at_a_time", "optimal", 0)
+    sink = trial.memory_sink()
+    return trial, sink, trial.run(sink)
+
+
+def test_trial_runs_to_the_goal_and_learns(optimal_two_feature):
+    trial, sink, result = optimal_two_feature
+    assert result.status == "complete" and result.stop_reason is None
+    assert result.duration == pytest.approx(trial.spec.horizon, abs=2.5)
+    assert result.control_steps == round(result.duration * 1000)
+    theta_star = np.asarray(trial.spec.task.theta_star)
+    assert len(result.updates) > 3
+    # learning moved theta towards theta*: both weights grew, the dot product is large
+    assert np.all(result.theta_final > 0.1)
+    assert float(result.theta_final @ theta_star) > 0.6
+    # and the final plan is closer to the ideal plan than the initial plan was
+    initial = trial.planner.plan(np.asarray(trial.spec.task.theta0))
+    assert (np.abs(result.phi_final_plan - result.phi_ideal).sum()
+            < np.abs(initial.features - result.phi_ideal).sum())
+
+
+def test_everything_reached_the_sink(optimal_two_feature):
+    trial, sink, result = optimal_two_feature
+    assert len(sink.updates) == len(result.updates) == len(sink.thetas) - 1
+    assert len(sink.plans) == len(result.updates) + 1
+    assert len(sink.corrections) >= len(result.updates)
+    assert sink.end is not None and sink.end.status == "complete"
+    np.testing.assert_allclose(sink.end.phi_ideal, result.ideal_plan.features)
+    # joint states at 100 Hz, in time order, the last one at the end
+    times = np.array(sink.joint_times)
+    assert np.all(np.diff(times) > 0)
+    np.testing.assert_allclose(np.diff(times), 0.01, atol=1e-9)
+    # every update followed a push above threshold recorded just before it
+    pushed = {round(t, 3) for t, thr in zip(sink.interaction_times, sink.tau_thresholded,
+                                            strict=True) if np.any(thr)}
+    assert all(round(u.time, 3) in pushed for u in sink.updates)
+    log = sink.to_trial_log({"strategy": "one_at_a_time", "task": "two_feature"})
+    measures = compute_measures(log)
+    assert measures["DotFinal"] == pytest.approx(float(result.theta_final @ log.theta_star))
+    assert measures["InteractionTime"] == pytest.approx(result.interaction_time_s)
+    assert result.peak_force_n <= 60.0
+
+
+def test_abort_request_ends_the_trial_as_aborted():
+    trial = build_simulated_trial("panda", "one_feature", "all_at_once", "optimal", 0)
+    sink = trial.memory_sink()
+    calls = {"n": 0}
+
+    def should_abort() -> bool:
+        calls["n"] += 1
+        return calls["n"] > 10  # about one second in
+
+    result = trial.run(sink, should_abort=should_abort)
+    assert result.status == "aborted" and sink.end.status == "aborted"
+    assert result.duration == pytest.approx(1.1, abs=0.01)
+    assert any(kind == "abort" for _, kind, _ in sink.events)
+    assert np.all(np.isfinite(sink.end.phi_executed))
+
+
+def test_force_limit_stops_the_trial_and_records_why():
+    trial = build_simulated_trial("panda", "two_feature", "all_at_once", "optimal", 0,
+                                  force_limit=15.0)
+    sink = trial.memory_sink()
+    result = trial.run(sink)
+    assert result.status == "aborted"
+    assert result.stop_reason is StopReason.FORCE_LIMIT
+    assert any(kind == "safety_stop" and detail == "force_limit"
+               for _, kind, detail in sink.events)
+    assert trial.arm.read().stopped
+
+
+def test_a_pushing_human_needs_a_pushable_arm():
+    trial = build_simulated_trial("panda", "one_feature", "all_at_once", "optimal", 0)
+
+    class Unpushable:  # the protocol without apply_hand_wrench
+        def __init__(self, arm):
+            self._arm = arm
+            self.capabilities = arm.capabilities
+
+        def __getattr__(self, name):
+            if name == "apply_hand_wrench":
+                raise AttributeError(name)
+            return getattr(self._arm, name)
+
+    class AlwaysPushing:
+        def act(self, t, state, plan):
+            return np.array([0.0, 0.0, -5.0, 0.0, 0.0, 0.0])
+
+    with pytest.raises(ValueError, match="cannot be pushed"):
+        run_trial(trial.spec, arm=Unpushable(trial.arm), human=AlwaysPushing(),
+                  learner=trial.learner, planner=trial.planner, sink=trial.memory_sink())
+
+
+def test_cli_prints_one_json_summary(capsys):
+    code = main(["trial", "--robot", "panda", "--task", "one_feature", "--strategy",
+                 "one_at_a_time", "--human", "optimal", "--seed", "0", "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in ("dot_final", "updates", "cup_away", "table_away", "interaction_time_s",
+                "peak_force_n", "theta_final"):
+        assert key in summary
+    assert set(summary["theta_final"]) == {"cup", "table"}
+    assert summary["dot_final"] == pytest.approx(summary["theta_final"]["table"])
+
+
+def test_cli_rejects_an_existing_output(tmp_path, capsys):
+    out = tmp_path / "trial.mcap"
+    out.write_bytes(b"")
+    assert main(["trial", "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_one_at_a_time_makes_fewer_wrong_updates_with_noisy_people():
+    """The paper's Fig. 7 finding on the simulated arm: noisy participants, two-feature task,
+    20 seeds per strategy. One-at-a-time updates weights away from theta* less often than
+    all-at-once, and both strategies move theta towards theta* (DotFinal > theta0 . theta*)."""
+    away, dot = {}, {}
+    for strategy in ("all_at_once", "one_at_a_time"):
+        away[strategy], dot[strategy] = [], []
+        for seed in range(20):
+            trial = build_simulated_trial("panda", "two_feature", strategy, "noisy", seed)
+            sink = trial.memory_sink()
+            trial.run(sink)
+            measures = compute_measures(sink.to_trial_log({}))
+            away[strategy].append(measures["CupAway"] + measures["TableAway"])
+            dot[strategy].append(measures["DotFinal"])
+    print({s: (float(np.mean(away[s])), float(np.mean(dot[s]))) for s in away})
+    assert np.mean(away["one_at_a_time"]) < np.mean(away["all_at_once"])
+    assert np.mean(dot["all_at_once"]) > 0.3 and np.mean(dot["one_at_a_time"]) > 0.3
