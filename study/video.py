@@ -97,3 +97,27 @@ def _add_path(scn: mujoco.MjvScene, points: list[np.ndarray]) -> None:
                             identity, PLAN_RGBA)
         mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.004, a, b)
         scn.ngeom += 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``MUJOCO_GL=egl python -m study.video RECORDING.mcap OUT.gif [--robot panda]
+    [--fps 20]``: its own process, so that the GL backend is chosen before mujoco loads."""
+    import argparse
+
+    from study.robot.scene import load_scene
+
+    parser = argparse.ArgumentParser(prog="python -m study.video", description=main.__doc__)
+    parser.add_argument("recording")
+    parser.add_argument("out")
+    parser.add_argument("--robot", default="panda")
+    parser.add_argument("--fps", type=float, default=20.0)
+    args = parser.parse_args(argv)
+    render_recording(args.recording, args.out, load_scene(args.robot), fps=args.fps)
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

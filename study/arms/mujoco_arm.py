@@ -69,6 +69,7 @@ class MuJoCoArm:
         self._applied_wrench = np.zeros(6)
         self._pushing = False
         self._zero = np.zeros(scene.dof)
+        self._dof_shape = (scene.dof,)
         q_start = scene.home if q0 is None else np.asarray(q0, dtype=float)
         if q_start.shape != (scene.dof,):
             raise ValueError(f"q0 must have shape ({scene.dof},), got {q_start.shape}")
@@ -152,11 +153,22 @@ class MuJoCoArm:
         self._impedance_command = None
 
     def command_impedance(self, command: ImpedanceCommand) -> None:
-        for name in ("q_des", "dq_des", "stiffness", "damping", "feedforward"):
-            value = getattr(command, name)
-            if np.shape(value) != (self.scene.dof,):
-                raise ValueError(f"ImpedanceCommand.{name} must have shape "
-                                 f"({self.scene.dof},), got {np.shape(value)}")
+        shape = self._dof_shape
+        try:  # the fast path of every cycle: five attribute reads
+            valid = (command.q_des.shape == shape and command.dq_des.shape == shape
+                     and command.stiffness.shape == shape and command.damping.shape == shape
+                     and command.feedforward.shape == shape)
+        except AttributeError:
+            valid = False
+        if not valid:
+            for name in ("q_des", "dq_des", "stiffness", "damping", "feedforward"):
+                value = getattr(command, name)
+                if np.shape(value) != shape:
+                    raise ValueError(f"ImpedanceCommand.{name} must have shape {shape}, got "
+                                     f"{np.shape(value)}")
+            command = ImpedanceCommand(*(np.asarray(getattr(command, name), dtype=float)
+                                         for name in ("q_des", "dq_des", "stiffness",
+                                                      "damping", "feedforward")))
         self._watchdog.kick(self._data.time)
         self._impedance_command = command
         self._torque_command = None
@@ -190,8 +202,8 @@ class MuJoCoArm:
         data = self._data
         if not self._stopped and self._watchdog.check(data.time):
             self.stop(StopReason.WATCHDOG)
-        q = data.qpos.copy()
-        dq = data.qvel.copy()
+        state = self._state  # made from this very MjData after the last step
+        q, dq = state.q, state.dq
         tau = self._observer.gravity.copy()  # g at this q, computed by the last update
         if self._stopped or (self._torque_command is None and self._impedance_command is None):
             tau += impedance_torque(q, dq, self._q_hold, self._zero,
@@ -199,20 +211,21 @@ class MuJoCoArm:
                                     max_error=self.limits.max_position_error)
         elif self._torque_command is not None:
             tau += self._torque_command
-        else:
+        else:  # impedance_torque, inlined: this runs every cycle
             command = self._impedance_command
-            tau += impedance_torque(q, dq, command.q_des, command.dq_des,
-                                    stiffness=command.stiffness, damping=command.damping,
-                                    max_error=self.limits.max_position_error)
+            bound = self.limits.max_position_error
+            error = np.minimum(np.maximum(command.q_des - q, -bound), bound)
+            tau += command.stiffness * error
+            tau += command.damping * (command.dq_des - dq)
             tau += command.feedforward
         tau = saturate(tau, self.limits.torque_limits)
         data.ctrl[:] = tau
         self._apply_push()
         mujoco.mj_step(self._model, data)
         self._tau_applied = tau
-        q_new = data.qpos.copy()
-        tau_ext = self._observer.update(self._pin_q(q_new), data.qvel, tau, self._dt)
-        self._state = self._make_state(tau_ext)
+        q_new, dq_new = data.qpos.copy(), data.qvel.copy()
+        tau_ext = self._observer.update(self._pin_q(q_new), dq_new, tau, self._dt)
+        self._state = self._make_state(tau_ext, q_new, dq_new)
         if not self._stopped:
             reason = check_safety(self._state.dq, self._state.ee_wrench[:3], self.limits)
             if reason is not None:
@@ -236,9 +249,12 @@ class MuJoCoArm:
                           self._applied_wrench[3:], point, self.scene.hand_body,
                           data.qfrc_applied)
 
-    def _make_state(self, tau_ext: np.ndarray) -> ArmState:
+    def _make_state(self, tau_ext: np.ndarray, q: np.ndarray | None = None,
+                    dq: np.ndarray | None = None) -> ArmState:
+        """The state from the MjData now; q, dq: fresh copies of qpos, qvel if at hand."""
         data = self._data
-        q = data.qpos.copy()
+        q = data.qpos.copy() if q is None else q
+        dq = data.qvel.copy() if dq is None else dq
         model, pin_data = self._pin_model, self._pin_data
         jacobian = pin.computeFrameJacobian(model, pin_data, self._pin_q(q),
                                             self.scene.hand_frame, pin.LOCAL_WORLD_ALIGNED)
@@ -248,8 +264,8 @@ class MuJoCoArm:
         return ArmState(
             time=float(data.time),
             q=q,
-            dq=data.qvel.copy(),
-            tau_measured=self._tau_applied.copy(),
+            dq=dq,
+            tau_measured=self._tau_applied,  # a fresh array every cycle, never mutated
             tau_ext=tau_ext,
             ee_position=placement.translation.copy(),
             ee_rotation=placement.rotation.copy(),

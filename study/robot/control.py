@@ -90,10 +90,10 @@ class TrackingReference:
             return self._end.copy(), self._zero.copy()
         segment = bisect.bisect_right(self._breaks, t) - 1
         s = t - self._breaks[segment]
-        c3, c2, c1, c0 = self._coefficients[segment]
-        q = ((c3 * s + c2) * s + c1) * s + c0
-        dq = (3.0 * c3 * s + 2.0 * c2) * s + c1
-        return q, dq
+        # position and velocity in one small product: (2, 4) powers of s x (4, dof)
+        both = np.array([[s * s * s, s * s, s, 1.0], [3.0 * s * s, 2.0 * s, 1.0, 0.0]]
+                        ) @ self._coefficients[segment]
+        return both[0], both[1]
 
 
 def saturate(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
@@ -107,9 +107,9 @@ def check_safety(dq: np.ndarray, hand_force: np.ndarray,
     hand force norm > force_limit (hand_force (3,) N); ERROR for a non-finite speed (a
     diverged simulation or a broken sensor). Speed is checked first because an arm out of
     control is the bigger danger."""
-    speed = np.abs(dq)
-    if not (speed <= limits.velocity_limits).all():  # also catches NaN
-        return StopReason.VELOCITY_LIMIT if np.isfinite(speed).all() else StopReason.ERROR
+    excess = np.maximum.reduce(np.abs(dq) - limits.velocity_limits)
+    if not excess <= 0.0:  # also true for NaN
+        return StopReason.VELOCITY_LIMIT if np.isfinite(excess) else StopReason.ERROR
     if float(hand_force @ hand_force) > limits.force_limit**2:
         return StopReason.FORCE_LIMIT
     return None

@@ -36,7 +36,6 @@ class MomentumObserver:
         self._data = model.createData()
         self._gain = gain_array
         self._damping = np.array(model.damping, dtype=float)
-        self._p0 = np.zeros(model.nv)
         self._integral = np.zeros(model.nv)
         self._residual = np.zeros(model.nv)
         self._started = False
@@ -55,9 +54,9 @@ class MomentumObserver:
 
     def reset(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Start observing from state (q, dq): the estimate is zero at this instant."""
-        self._p0 = pin.crba(self._model, self._data, q) @ dq
+        # the integral starts at p(0), so the residual is K (p - integral)
+        self._integral = pin.crba(self._model, self._data, q) @ dq
         self.gravity = pin.computeGeneralizedGravity(self._model, self._data, q).copy()
-        self._integral = np.zeros(self._model.nv)
         self._residual = np.zeros(self._model.nv)
         self._started = True
 
@@ -78,10 +77,14 @@ class MomentumObserver:
         self.gravity = gravity.copy()
         # Rectangle rule with the previous residual: exact for the semi-implicit Euler step
         # of the simulator up to O(dt) in the change of M over one sample.
-        self._integral += (
-            tau + coriolis.T @ dq - gravity - self._damping * dq + self._residual
-        ) * dt
-        self._residual = self._gain * (momentum - self._p0 - self._integral)
+        rate = coriolis.T @ dq
+        rate += tau
+        rate -= gravity
+        rate -= self._damping * dq
+        rate += self._residual
+        rate *= dt
+        self._integral += rate
+        self._residual = self._gain * (momentum - self._integral)
         return self._residual.copy()
 
 

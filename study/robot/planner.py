@@ -55,6 +55,8 @@ class PlannerOptions:
             raise ValueError(f"method must be 'newton' or 'lbfgsb', got {self.method!r}")
         if self.clearance < 0 or self.table_penalty <= 0 or self.goal_penalty <= 0:
             raise ValueError("clearance must be >= 0 and the penalty weights positive")
+        if self.max_iterations < 1 or not self.gradient_tolerance > 0:
+            raise ValueError("max_iterations must be >= 1 and gradient_tolerance positive")
 
 
 class ArmPlanner:
@@ -135,20 +137,30 @@ class ArmPlanner:
 
     def plan(self, theta: np.ndarray, *, warm_start: Trajectory | None = None) -> Plan:
         """xi*(theta) for the learned weights theta (F,), warm-started from a trajectory
-        (any number of waypoints: it is resampled at this planner's times)."""
+        (any number of waypoints: it is resampled at this planner's times).
+
+        ``Plan.cost`` and ``Plan.trace`` are values of C above (penalties included);
+        ``Plan.converged`` means the projected gradient is below ``gradient_tolerance``.
+        """
         theta = self._check_theta(theta)
         x0 = self._initial_guess(warm_start)
         if self.options.method == "newton":
-            x, iterations, trace = self._solve_newton(x0, theta)
+            x, iterations, trace, final = self._solve_newton(x0, theta)
         else:
             x, iterations, trace = self._solve_lbfgsb(x0, theta)
-        cost, gradient = self._objective(x, theta)
+            final = None
         waypoints = self._waypoints(x)
+        if final is None:  # the solver stopped before evaluating its last iterate
+            kin = self.feature_set.kinematics(waypoints)
+            cost, full_gradient, _ = self._cost(waypoints, theta, kin, order=1)
+            final = (cost, full_gradient[self._rows].ravel(), kin)
+        cost, gradient, kin = final
         converged = self._projected_gradient_norm(x, gradient) <= self.options.gradient_tolerance
+        terms = self.feature_set.terms(kin, 0)
         return Plan(
             theta=theta.copy(),
             trajectory=Trajectory(waypoints=waypoints, times=self.times),
-            features=self.feature_set.evaluate(waypoints),
+            features=np.array([terms[name].value.sum() for name in self.feature_names]),
             cost=float(cost),
             converged=bool(converged),
             iterations=iterations,
@@ -172,7 +184,7 @@ class ArmPlanner:
                 # kept for feature_jacobian (Eq. 8 at this optimum then costs one solve)
                 second_order = self._hessian(x, theta, kin) if options.keep_hessian else None
                 self._optimum_cache = (x.copy(), theta.copy(), kin, second_order)
-                return x, iteration, trace
+                return x, iteration, trace, (value, gradient, kin)
             hessian = self._hessian(x, theta, kin)[0]
             # epsilon-active set (Bertsekas): variables within eps of a bound that the
             # gradient pushes into it take a scaled gradient step (the projection puts them
@@ -216,13 +228,13 @@ class ArmPlanner:
                 if not accepted:
                     damping = max(10 * damping, 1e-6 * scale)
             if not accepted:  # no descent possible at machine precision
-                return x, iteration, trace
+                return x, iteration, trace, (value, gradient, kin)
             x = candidate
             trace.append(new_value)
             damping = damping / 10  # a step was accepted: trust the Newton model more
             if damping < 1e-9 * scale:
                 damping = 0.0
-        return x, options.max_iterations, trace
+        return x, options.max_iterations, trace, None
 
     def _solve_lbfgsb(self, x0: np.ndarray, theta: np.ndarray):
         """scipy's L-BFGS-B with the analytic gradient (kept for comparison)."""

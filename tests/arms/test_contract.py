@@ -184,10 +184,12 @@ def test_watchdog_stops_the_arm_when_commands_stop(rig: Rig) -> None:
     timeout = arm.capabilities.watchdog_timeout
     q = arm.read().q.copy()
     cycles(arm, 0.05, lambda s: hold(arm, q))
-    last_command = arm.read().time
+    before = arm.read().time  # the last command happens between these two states
+    hold(arm, q)
+    after = arm.wait_for_next_cycle().time
     states = cycles(arm, timeout + 0.1)  # no commands
-    early = [s for s in states if s.time < last_command + timeout - 2e-3]
-    late = [s for s in states if s.time > last_command + timeout + 5e-3]
+    early = [s for s in states if s.time < before + timeout - 1e-3]
+    late = [s for s in states if s.time > after + timeout + 5e-3]
     assert early and not any(s.stopped for s in early)
     assert late and all(s.stopped for s in late)
     assert late[-1].stop_reason is StopReason.WATCHDOG
