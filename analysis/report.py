@@ -9,6 +9,7 @@ import datetime as dt
 import html
 import json
 import os
+import shutil
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -282,8 +283,10 @@ def render_report(content: ReportContent, out_dir: Path | str) -> Path:
     """Write ``out_dir/index.html`` from ``content``; returns its path.
 
     Every link and image is relative to ``out_dir`` (so the folder can be zipped and sent),
-    the CSS is inline, and nothing is loaded from the network. Raises ``FileNotFoundError``
-    naming a figure or table file that does not exist (a report never links to nothing).
+    the CSS is inline, and nothing is loaded from the network. Files outside ``out_dir`` are
+    copied into ``out_dir/figures`` or ``out_dir/tables`` first. Raises
+    ``FileNotFoundError`` naming a figure or table file that does not exist (a report never
+    links to nothing).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -292,6 +295,16 @@ def render_report(content: ReportContent, out_dir: Path | str) -> Path:
             _require(Path(path), out)
     for path in content.table_files.values():
         _require(Path(path), out)
+    content = dataclasses.replace(
+        content,
+        figures={
+            name: tuple(_inside(Path(p), out, "figures") for p in paths)
+            for name, paths in content.figures.items()
+        },
+        table_files={
+            text: _inside(Path(p), out, "tables") for text, p in content.table_files.items()
+        },
+    )
     study = content.study
     title = f"Study report: {study.protocol_name}" if study.protocol_name else "Study report"
     stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -334,6 +347,17 @@ def render_report(content: ReportContent, out_dir: Path | str) -> Path:
     path = out / REPORT_NAME
     path.write_text(page, encoding="utf-8")
     return path
+
+
+def _inside(path: Path, out_dir: Path, folder: str) -> Path:
+    """``path`` itself when it lies in ``out_dir``, else its copy in ``out_dir/folder``."""
+    resolved = (path if path.is_absolute() else out_dir / path).resolve()
+    if out_dir.resolve() in resolved.parents:
+        return resolved
+    target = out_dir / folder / resolved.name
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(resolved, target)
+    return target.resolve()
 
 
 def _require(path: Path, out_dir: Path) -> None:

@@ -70,6 +70,8 @@ class MuJoCoArm:
         self._pushing = False
         self._zero = np.zeros(scene.dof)
         self._dof_shape = (scene.dof,)
+        self._neg_error_bound = -self.limits.max_position_error
+        self._push_in_qfrc = False
         q_start = scene.home if q0 is None else np.asarray(q0, dtype=float)
         if q_start.shape != (scene.dof,):
             raise ValueError(f"q0 must have shape ({scene.dof},), got {q_start.shape}")
@@ -213,8 +215,8 @@ class MuJoCoArm:
             tau += self._torque_command
         else:  # impedance_torque, inlined: this runs every cycle
             command = self._impedance_command
-            bound = self.limits.max_position_error
-            error = np.minimum(np.maximum(command.q_des - q, -bound), bound)
+            error = np.minimum(np.maximum(command.q_des - q, self._neg_error_bound),
+                               self.limits.max_position_error)
             tau += command.stiffness * error
             tau += command.damping * (command.dq_des - dq)
             tau += command.feedforward
@@ -239,9 +241,12 @@ class MuJoCoArm:
 
     def _apply_push(self) -> None:
         data = self._data
-        data.qfrc_applied[:] = 0.0
+        if self._push_in_qfrc:
+            data.qfrc_applied[:] = 0.0
+            self._push_in_qfrc = False
         if not self._pushing:
             return
+        self._push_in_qfrc = True
         # mj_applyFT maps the wrench at a point through that point's Jacobian: a force at
         # the grasp point, not at the cup body's centre of mass as xfrc_applied would.
         point = data.site_xpos[self.scene.hand_site]

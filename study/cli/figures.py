@@ -5,6 +5,7 @@ seeded simulated study (Fig. 5-7, Table 1, with the report) and the 2-D simulati
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -72,6 +73,7 @@ def _from_sessions(args: argparse.Namespace) -> int:
 def _paper(args: argparse.Namespace) -> int:
     from analysis.report import write_report
     from study.design import load_design
+    from study.runner import SessionStopped
     from study.simulate import simulate_study
 
     for name, value, low in (("--jobs", args.jobs, 1), ("--sim2d-runs", args.sim2d_runs, 1)):
@@ -97,7 +99,15 @@ def _paper(args: argparse.Namespace) -> int:
     # simulate_study keeps complete sessions of the same protocol and seed and resumes
     # unfinished ones, so running the command again redraws without re-simulating.
     print(f"simulating {participants} participants ({args.protocol.name}, seed {args.seed})")
-    simulate_study(design, participants=participants, out=sessions, seed=args.seed, jobs=args.jobs)
+    try:
+        simulate_study(
+            design, participants=participants, out=sessions, seed=args.seed, jobs=args.jobs
+        )
+    except SessionStopped as error:
+        # Not bad input: the simulation itself could not finish a trial. One clear line;
+        # the recorded attempts stay in the sessions folder for inspection.
+        print(f"phri figures: error: the simulated study stopped: {error}", file=sys.stderr)
+        return 1
     simulated = time.perf_counter()
     sim2d = {
         SIM2D_FIGURES[human]: _sim2d_figure(figures_dir, human, args.sim2d_runs, args.seed)

@@ -178,7 +178,7 @@ def test_render_report_from_synthetic_frames_escapes_text(tmp_path):
         StudyFrames(measures=frames.measures, items=frames.items, reliability=reliability()),
         tmp_path / "figures",
     )
-    csv = tmp_path / "tables" / "anova.csv"
+    csv = tmp_path / "elsewhere" / "anova.csv"  # outside the report: copied in
     csv.parent.mkdir()
     csv.write_text("measure\n")
     anova = pd.DataFrame(
@@ -212,9 +212,11 @@ def test_render_report_from_synthetic_frames_escapes_text(tmp_path):
             table_files={"ANOVA (CSV)": csv},
             items=ITEMS,
         ),
-        tmp_path,
+        tmp_path / "report",
     )
     parsed = assert_self_contained(page)
+    assert (tmp_path / "report" / "tables" / "anova.csv").read_text() == "measure\n"
+    assert (tmp_path / "report" / "figures" / "fig5_final_weights.png").is_file()
     source = page.read_text(encoding="utf-8")
     assert "study &amp; &lt;co&gt;" in source and "<co>" not in source
     assert "DotFinal&lt;b&gt;" in source and "aborted: &lt;esc&gt;" in source
@@ -318,3 +320,50 @@ def test_unscored_questionnaire_is_said_and_protocol_option_scores_it(recorded, 
     parsed = assert_self_contained(out / "index.html")
     assert "table1" in parsed.tables and "reliability" in parsed.tables
     assert (out / "figures" / "table1_questionnaire.png").is_file()
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_phri_figures_paper_prints_every_figure_of_the_paper(tmp_path, capsys, monkeypatch):
+    """The command's wiring, with the scripted recorder standing in for the MuJoCo study
+    (the real simulation runs in the slow test below)."""
+    import study.simulate
+
+    calls = []
+
+    def stand_in(design, *, participants, out, seed, jobs, **_):
+        calls.append((participants, seed, jobs))
+        if not any(Path(out).glob("sub-*")):
+            record_sessions(Path(out), participants=participants)
+        return Path(out)
+
+    monkeypatch.setattr(study.simulate, "simulate_study", stand_in)
+    out = tmp_path / "paper"
+    args = ["figures", "--paper", "--out", str(out), "--participants", "3", "--sim2d-runs", "3"]
+    assert main(args) == 0
+    assert calls == [(3, 0, 2)]
+    printed = capsys.readouterr().out
+    for name in (
+        "fig2_sim2d_optimal",
+        "fig3_sim2d_noisy",
+        "fig5_final_weights",
+        "fig6_dot_over_time",
+        "fig7_away_undoing",
+        "table1_questionnaire",
+    ):
+        for suffix in (".png", ".pdf"):
+            assert f"  {out / 'figures' / name}{suffix}\n" in printed
+    assert f"report: {out / 'index.html'}" in printed
+    parsed = assert_self_contained(out / "index.html")
+    assert {"fig2_sim2d_optimal", "fig3_sim2d_noisy"} <= {Path(s).stem for s in parsed.images}
+
+
+def test_phri_figures_paper_reports_a_stopped_simulation_in_one_line(tmp_path, capsys, monkeypatch):
+    import study.simulate
+    from study.runner import SessionStopped
+
+    def stops(design, **_):
+        raise SessionStopped("participant P01: trial 1 was attempted 5 times")
+
+    monkeypatch.setattr(study.simulate, "simulate_study", stops)
+    assert main(["figures", "--paper", "--out", str(tmp_path), "--participants", "2"]) == 1
+    assert "simulated study stopped: participant P01" in capsys.readouterr().err

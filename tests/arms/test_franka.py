@@ -162,7 +162,7 @@ def test_the_robot_measures_the_push_it_gets(franka, scene):
 
 def test_a_pulled_cable_stops_records_and_recovers(franka, scene, tmp_path: Path):
     franka_module, harness = franka
-    task, planner, human, learner, spec, info = _trial_parts(scene, strategy="all_at_once")
+    task, planner, human, learner, spec, info = _trial_parts(scene, strategy="one_at_a_time")
     path = tmp_path / "dropped.mcap"
     with harness.franky_sim_process(task.start) as sim:
         arm = _pushed_arm_class(franka_module)(scene, sim=sim)
