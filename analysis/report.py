@@ -108,11 +108,18 @@ FIGURE_CAPTIONS: dict[str, str] = {
         "brackets."
     ),
     "table1_questionnaire": (
-        "Table 1: the questionnaire's items by scale, with Cronbach's alpha of each scale "
+        "The questionnaire's items grouped by scale, with Cronbach's alpha of each scale "
         "over all responses (one-item scales have none)."
     ),
-    "fig2_sim2d_optimal": "Fig. 2: the 2-D simulation with an optimal human.",
-    "fig3_sim2d_noisy": "Fig. 3: the 2-D simulation with a noisy human.",
+    "fig2_sim2d_optimal": (
+        "The paper's Section 3 point robot taught by an optimal simulated person: (a) the "
+        "robot's mean position per step (95% ellipses over runs) against the person's "
+        "desired trajectory, (b) the learned weights per strategy; both strategies coincide."
+    ),
+    "fig3_sim2d_noisy": (
+        "The same with a noisy person who is biased towards their body: all-at-once learns "
+        "a spurious human weight that one-at-a-time avoids."
+    ),
 }
 
 
@@ -560,6 +567,8 @@ def write_report(
         )
     figures = dict(write_paper_figures(study_frames(analysis), out / "figures"))
     figures.update(extra_figures or {})
+    rank = {name: k for k, name in enumerate(FIGURE_NAMES)}
+    figures = dict(sorted(figures.items(), key=lambda item: rank.get(item[0], len(rank))))
     _remove_stale(out / "figures", keep=figures)
     table_dir = out / "tables"
     written = write_tables(analysis.tables, table_dir)

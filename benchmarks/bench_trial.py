@@ -46,7 +46,7 @@ def _timed(trial, sink) -> tuple[float, float, object]:
 def bench_trials(n: int, folder: Path) -> None:
     print(f"whole trials (two_feature, noisy person, recorded to MCAP), {n} per strategy")
     for strategy in ("all_at_once", "one_at_a_time"):
-        factors, cpu_factors, updates = [], [], []
+        factors, cpu_factors, updates, aborted = [], [], [], 0
         for seed in range(n):
             trial = build_simulated_trial("panda", "two_feature", strategy, "noisy", seed)
             memory = trial.memory_sink()
@@ -56,9 +56,11 @@ def bench_trials(n: int, folder: Path) -> None:
             factors.append(result.duration / wall)
             cpu_factors.append(result.duration / cpu)
             updates.append(len(result.updates))
+            aborted += result.status != "complete"
         print(f"  {strategy:14s} real-time factor median {statistics.median(factors):5.1f}x "
               f"(min {min(factors):.1f}x, by CPU time {statistics.median(cpu_factors):.1f}x), "
-              f"{statistics.mean(updates):.0f} learn+replan steps per trial")
+              f"{statistics.mean(updates):.0f} learn+replan steps per trial, {aborted} of {n} "
+              "stopped early by a safety limit (short trials: fixed costs weigh more)")
     trial = build_simulated_trial("panda", "two_feature", "all_at_once", "noisy", 0)
     trial = type(trial)(**{**trial.__dict__, "human": _NobodyPushes()})
     wall, cpu, result = _timed(trial, trial.memory_sink())

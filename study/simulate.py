@@ -35,14 +35,14 @@ ARMS = ("mujoco",)
 @dataclass
 class _TaskWorld:
     """What one task needs in one process, built once: the task, a planner factory, the
-    ideal plan (what a simulated person wants) and, when a strategy needs them, the
-    one-at-a-time ranges (calibrated with our planner when the protocol says so)."""
+    ideal plan and, when needed, the feature ranges (calibrated with our planner when the
+    protocol says so)."""
 
     design: StudyDesign
     task: TaskDesign
     task_spec: Any
     make_planner: Callable[[], Any]
-    desired: Any  # Trajectory
+    ideal: Any  # Plan for theta*: the trial's ideal plan and what a simulated person wants
     _ranges: np.ndarray | None = None
 
     def ranges(self) -> np.ndarray:
@@ -88,10 +88,10 @@ def _task_world(design: StudyDesign, task_name: str) -> _TaskWorld:
     if key not in _WORLDS:
         task = design.tasks[task_name]
         make_planner = _planner_factory(design, task)
-        desired = make_planner().plan(task.theta_star).trajectory
+        ideal = make_planner().plan(task.theta_star)
         _WORLDS[key] = _TaskWorld(design=design, task=task,
                                   task_spec=_task_spec(design, task),
-                                  make_planner=make_planner, desired=desired)
+                                  make_planner=make_planner, ideal=ideal)
     return _WORLDS[key]
 
 
@@ -191,9 +191,11 @@ def make_backends(design: StudyDesign, *, arm: str = "mujoco", human: str = "sim
         try:
             return run_trial(
                 spec, arm=arm_backend,
-                human=make_simulated_human(kind, scene, world.desired, rng=rng, params=person),
+                human=make_simulated_human(kind, scene, world.ideal.trajectory, rng=rng,
+                                           params=person),
                 learner=make_learner(ctx.condition.strategy, learner_config),
-                planner=world.make_planner(), sink=sink, should_abort=should_abort)
+                planner=world.make_planner(), sink=sink, should_abort=should_abort,
+                ideal_plan=world.ideal)
         finally:
             backend.close()
 

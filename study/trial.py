@@ -229,7 +229,8 @@ def executed_on_plan_times(times: np.ndarray, q: np.ndarray,
 def run_trial(spec: TrialSpec, *, arm: ArmBackend, human: Human, learner: Learner,
               planner: Planner, sink: TrialSink,
               should_abort: Callable[[], bool] | None = None,
-              features: Callable[[Trajectory], np.ndarray] | None = None) -> TrialResult:
+              features: Callable[[Trajectory], np.ndarray] | None = None,
+              ideal_plan: Plan | None = None) -> TrialResult:
     """Run one trial from the arm's current state to the goal (or an abort / safety stop).
 
     Per control cycle: the human acts (a simulated person's wrench is applied to a
@@ -240,6 +241,8 @@ def run_trial(spec: TrialSpec, *, arm: ArmBackend, human: Human, learner: Learne
     step and a full replan from the original start, tracked from that moment. At the end
     the sink gets the features of the executed trajectory, of the plan for the final theta
     and of the ideal plan for theta*. ``should_abort`` is polled at the update rate.
+    features: Phi of a trajectory (default the planner's ``feature_set``); ideal_plan: the
+    planner's plan for theta* if the caller has it already (it is planned otherwise).
     """
     features = default_features(planner) if features is None else features
     caps = arm.capabilities
@@ -363,8 +366,11 @@ def run_trial(spec: TrialSpec, *, arm: ArmBackend, human: Human, learner: Learne
         arm.stop(StopReason.REQUESTED)
     executed = executed_on_plan_times(np.array(executed_t), np.array(executed_q),
                                       plan.trajectory.times)
-    final_plan = planner.plan(theta, warm_start=plan.trajectory)
-    ideal_plan = planner.plan(theta_star, warm_start=final_plan.trajectory)
+    # the plan being tracked is already the optimum for the final theta when it converged
+    final_plan = plan if plan.converged and np.array_equal(plan.theta, theta) else (
+        planner.plan(theta, warm_start=plan.trajectory))
+    if ideal_plan is None or not np.array_equal(ideal_plan.theta, theta_star):
+        ideal_plan = planner.plan(theta_star, warm_start=final_plan.trajectory)
     phi_executed = features(executed)
     sink.trial_end(t, status=status, phi_executed=phi_executed,
                    phi_final_plan=final_plan.features, phi_ideal=ideal_plan.features)
@@ -425,6 +431,7 @@ class SimulatedTrial:
     planner: Planner
     scene: Any
     ranges: np.ndarray
+    ideal_plan: Plan | None = None
 
     def memory_sink(self) -> Any:
         """A fresh in-memory sink for this trial."""
@@ -436,6 +443,7 @@ class SimulatedTrial:
                           sample_period=1.0 / self.spec.recording_rate)
 
     def run(self, sink: TrialSink, **options: Any) -> TrialResult:
+        options.setdefault("ideal_plan", self.ideal_plan)
         return run_trial(self.spec, arm=self.arm, human=self.human, learner=self.learner,
                          planner=self.planner, sink=sink, **options)
 
@@ -512,11 +520,12 @@ def build_simulated_trial(robot: str, task_name: str, strategy: str, human_kind:
         mu = admittance_gain
     interaction = InteractionConfig(thresholds=thresholds, admittance_gain=mu, window=window)
     arm = MuJoCoArm(scene, q0=task.start, limits=default_limits(scene, force_limit=force_limit))
-    desired = planner.plan(task.theta_star).trajectory
+    ideal = planner.plan(task.theta_star)
+    desired = ideal.trajectory
     rng = np.random.default_rng(np.random.SeedSequence([int(seed)]))
     human = make_simulated_human(human_kind, scene, desired, rng=rng, params=person)
     spec = TrialSpec(task=task, strategy=strategy, seed=int(seed), interaction=interaction,
                      learner_config=config, horizon=task.horizon, update_rate=update_rate,
                      recording_rate=recording_rate, concurrent_learning=concurrent_learning)
     return SimulatedTrial(spec=spec, arm=arm, human=human, learner=learner, planner=planner,
-                          scene=scene, ranges=ranges)
+                          scene=scene, ranges=ranges, ideal_plan=ideal)

@@ -17,13 +17,14 @@ from analysis.figures.style import save_figure
 from analysis.figures.table1 import plot_table1, table1_frame, table1_html, table1_markdown
 from analysis.figures.weights import plot_final_weights
 
+# In the paper's order (the report shows figures in this order).
 FIGURE_NAMES: dict[str, str] = {
+    "fig2_sim2d_optimal": "Fig. 2: 2-D simulation, optimal human",
+    "fig3_sim2d_noisy": "Fig. 3: 2-D simulation, noisy human",
     "fig5_final_weights": "Fig. 5: final learned weights",
     "fig6_dot_over_time": "Fig. 6: theta(t) . theta* over the trial",
     "fig7_away_undoing": "Fig. 7: updates away from theta* and the undoing scale",
     "table1_questionnaire": "Table 1: questionnaire items and Cronbach's alpha",
-    "fig2_sim2d_optimal": "Fig. 2: 2-D simulation, optimal human",
-    "fig3_sim2d_noisy": "Fig. 3: 2-D simulation, noisy human",
 }
 
 

@@ -16,6 +16,7 @@ from study import __version__
 from study.cli import UsageError
 
 DEFAULT_PROTOCOL = Path(study.__file__).resolve().parents[1] / "protocol" / "hri2018.toml"
+_SUFFIXES = [".png", ".pdf", ".md", ".html"]
 SIM2D_FIGURES = {"optimal": "fig2_sim2d_optimal", "noisy": "fig3_sim2d_noisy"}
 
 
@@ -120,7 +121,10 @@ def _paper(args: argparse.Namespace) -> int:
         generated_by=f"phri-study {__version__} (phri figures --paper, seed {args.seed})",
     )
     done = time.perf_counter()
-    written = {name: tuple(sorted(figures_dir.glob(f"{name}.*"))) for name in _figure_names()}
+    written = {
+        name: tuple(sorted(figures_dir.glob(f"{name}.*"), key=lambda p: _SUFFIXES.index(p.suffix)))
+        for name in _figure_names()
+    }
     _print_written({name: paths for name, paths in written.items() if paths})
     print(f"report: {page}")
     print(f"simulated study {simulated - start:.1f} s, figures and report {done - simulated:.1f} s")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ def optimal_two_feature():
 
 
 def test_trial_runs_to_the_goal_and_learns(optimal_two_feature):
-    trial, sink, result = optimal_two_feature
+    trial, _sink, result = optimal_two_feature
     assert result.status == "complete" and result.stop_reason is None
     assert result.duration == pytest.approx(trial.spec.horizon, abs=2.5)
     assert result.control_steps == round(result.duration * 1000)
@@ -37,7 +38,7 @@ def test_trial_runs_to_the_goal_and_learns(optimal_two_feature):
 
 
 def test_everything_reached_the_sink(optimal_two_feature):
-    trial, sink, result = optimal_two_feature
+    _trial, sink, result = optimal_two_feature
     assert len(sink.updates) == len(result.updates) == len(sink.thetas) - 1
     assert len(sink.plans) == len(result.updates) + 1
     assert len(sink.corrections) >= len(result.updates)
@@ -106,6 +107,35 @@ def test_a_pushing_human_needs_a_pushable_arm():
     with pytest.raises(ValueError, match="cannot be pushed"):
         run_trial(trial.spec, arm=Unpushable(trial.arm), human=AlwaysPushing(),
                   learner=trial.learner, planner=trial.planner, sink=trial.memory_sink())
+
+
+def test_concurrent_learning_keeps_control_running_and_learns():
+    """The hardware variant: learn + replan in a worker thread while the 1 kHz loop runs;
+    pushes that arrive while it is busy are dropped, the rest is learned from."""
+    trial = build_simulated_trial("panda", "two_feature", "one_at_a_time", "optimal", 0,
+                                  concurrent_learning=True)
+
+    class PacedArm:  # about 4x real time, so a replan spans a few simulated cycles only
+        def __init__(self, arm):
+            self._arm = arm
+
+        def wait_for_next_cycle(self):
+            time.sleep(2.5e-4)
+            return self._arm.wait_for_next_cycle()
+
+        def __getattr__(self, name):
+            return getattr(self._arm, name)
+
+    sink = trial.memory_sink()
+    result = run_trial(trial.spec, arm=PacedArm(trial.arm), human=trial.human,
+                       learner=trial.learner, planner=trial.planner, sink=sink)
+    assert result.status == "complete", (result.stop_reason, result.theta_final)
+    assert result.control_steps == round(result.duration * 1000)
+    assert len(result.updates) >= 3 and float(result.theta_final @ trial.spec.task.theta_star) > 0.5
+    assert len(sink.plans) == len(result.updates) + 1
+    # every update is recorded after the correction it came from
+    correction_times = [t for t, *_ in sink.corrections]
+    assert all(any(c <= u.time for c in correction_times) for u in sink.updates)
 
 
 def test_cli_prints_one_json_summary(capsys):
