@@ -523,8 +523,7 @@ def _parse_instructions(top: _Table, source: str, factors: Mapping[str, tuple[st
         sub = table.table(factor) if factor in table.data else None
         texts: dict[str, str] = {}
         allowed = set(factors[factor])
-        if factor == "task":
-            allowed.add(familiarisation.task)
+        allowed.add(familiarisation.task if factor == "task" else familiarisation.strategy)
         if sub is not None:
             for level in list(sub.data):
                 if level not in allowed:

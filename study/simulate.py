@@ -214,10 +214,14 @@ def participant_id(index: int) -> str:
 
 def simulate_participant(protocol: str, out: str, index: int, seed: int, *,
                          human: str = "simulated:noisy", progress_queue: Any = None,
-                         max_attempts: int = 5) -> dict[str, object]:
+                         max_attempts: int = 5, sha256: str | None = None
+                         ) -> dict[str, object]:
     """One simulated participant's whole session (a worker process's job). An existing,
     unfinished session of the same study and seed is resumed; a finished one is kept."""
     design = load_design(protocol)
+    if sha256 is not None and design.sha256 != sha256:
+        raise ValueError(f"{protocol}: changed while the study was being simulated "
+                         f"(sha256 {design.sha256[:12]}..., expected {sha256[:12]}...)")
     store = SessionStore(Path(out))
     pid = participant_id(index)
     entropy = (design.seed, seed)
@@ -248,6 +252,41 @@ def simulate_participant(protocol: str, out: str, index: int, seed: int, *,
     return {"participant": pid, "trials_run": outcome.trials_run, "complete": outcome.complete}
 
 
+class _ProgressQueue:
+    """The ``put`` of a queue, advancing the bar directly (single-process runs)."""
+
+    def __init__(self, bar: Any, task: Any) -> None:
+        self.bar, self.task = bar, task
+
+    def put(self, item: object) -> None:
+        self.bar.advance(self.task)
+
+
+def _run_pool(design: StudyDesign, *, participants: int, out: Path, seed: int, jobs: int,
+              human: str, max_attempts: int, bar: Any, task: Any) -> None:
+    # Workers are spawned, not forked: the parent may hold threads (rich's live display).
+    context = multiprocessing.get_context("spawn")
+    with context.Manager() as manager:
+        queue = manager.Queue()
+        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs,
+                                                    mp_context=context) as pool:
+            futures = [pool.submit(simulate_participant, design.source, str(out), index, seed,
+                                   human=human, progress_queue=queue,
+                                   max_attempts=max_attempts, sha256=design.sha256)
+                       for index in range(participants)]
+            pending = set(futures)
+            while pending:
+                finished, pending = concurrent.futures.wait(pending, timeout=0.2)
+                while not queue.empty():
+                    queue.get()
+                    bar.advance(task)
+                for future in finished:
+                    if future.exception() is not None:
+                        for other in pending:
+                            other.cancel()
+                        raise future.exception()  # a worker's error, here
+
+
 def simulate_study(design: StudyDesign, *, participants: int, out: str | Path, seed: int,
                    jobs: int = 1, progress: bool = True, human: str = "simulated:noisy",
                    max_attempts: int = 5) -> Path:
@@ -268,31 +307,20 @@ def simulate_study(design: StudyDesign, *, participants: int, out: str | Path, s
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     total = sum(len(trial_plan(design, i)) for i in range(participants))
-    context = multiprocessing.get_context("spawn")  # no fork of a threaded parent
-    with context.Manager() as manager:
-        queue = manager.Queue()
-        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs,
-                                                    mp_context=context) as pool:
-            futures = [pool.submit(simulate_participant, design.source, str(out), index, seed,
-                                   human=human, progress_queue=queue,
-                                   max_attempts=max_attempts)
-                       for index in range(participants)]
-            columns = ("[progress.description]{task.description}", BarColumn(),
-                       MofNCompleteColumn(), TimeElapsedColumn())
-            with Progress(*columns, disable=not progress, transient=False) as bar:
-                task = bar.add_task(f"simulating {participants} participants", total=total)
-                pending = set(futures)
-                while pending:
-                    finished, pending = concurrent.futures.wait(pending, timeout=0.2)
-                    while not queue.empty():
-                        queue.get()
-                        bar.advance(task)
-                    for future in finished:
-                        if future.exception() is not None:
-                            for other in pending:
-                                other.cancel()
-                            raise future.exception()  # a worker's error, here
-                bar.update(task, completed=total)
+    columns = ("[progress.description]{task.description}", BarColumn(),
+               MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, disable=not progress, transient=False) as bar:
+        task = bar.add_task(f"simulating {participants} participants", total=total)
+        if jobs == 1:  # in this process: no start-up cost, plain tracebacks
+            queue = _ProgressQueue(bar, task)
+            for index in range(participants):
+                simulate_participant(design.source, str(out), index, seed, human=human,
+                                     progress_queue=queue, max_attempts=max_attempts,
+                                     sha256=design.sha256)
+        else:
+            _run_pool(design, participants=participants, out=out, seed=seed, jobs=jobs,
+                      human=human, max_attempts=max_attempts, bar=bar, task=task)
+        bar.update(task, completed=total)
     return out
 
 

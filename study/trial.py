@@ -310,8 +310,10 @@ def run_trial(spec: TrialSpec, *, arm: ArmBackend, human: Human, learner: Learne
                 status, stop_reason = STATUS_ABORTED, state.stop_reason
                 event(t, "safety_stop", str(state.stop_reason))
                 break
-            force = state.ee_wrench[:3]
-            peak_force_sq = max(peak_force_sq, float(force @ force))
+            fx, fy, fz, _, _, _ = state.ee_wrench.tolist()  # cheaper than numpy at (3,)
+            force_sq = fx * fx + fy * fy + fz * fz
+            if force_sq > peak_force_sq:
+                peak_force_sq = force_sq
 
             learned = worker.poll()
             if learned is not None:

@@ -14,9 +14,16 @@ import pinocchio as pin
 
 from study.arms.base import ArmCapabilities, ArmState, ImpedanceCommand, StopReason
 from study.arms.watchdog import Watchdog
-from study.robot.control import ControlLimits, check_safety, impedance_torque, saturate
+from study.robot.control import (
+    ControlLimits,
+    check_safety,
+    fast_constructor,
+    impedance_torque,
+)
 from study.robot.observer import MomentumObserver, estimate_wrench
 from study.robot.scene import Scene, to_pin_q
+
+_arm_state = fast_constructor(ArmState)
 
 
 def default_limits(scene: Scene, *, force_limit: float = 60.0) -> ControlLimits:
@@ -70,7 +77,12 @@ class MuJoCoArm:
         self._pushing = False
         self._zero = np.zeros(scene.dof)
         self._dof_shape = (scene.dof,)
+        # scratch space and negated bounds for the inlined impedance law and saturation
+        self._scratch = np.zeros(scene.dof)
+        self._error_bound = self.limits.max_position_error
         self._neg_error_bound = -self.limits.max_position_error
+        self._torque_limits = self.limits.torque_limits
+        self._neg_torque_limits = -self.limits.torque_limits
         self._push_in_qfrc = False
         q_start = scene.home if q0 is None else np.asarray(q0, dtype=float)
         if q_start.shape != (scene.dof,):
@@ -206,30 +218,40 @@ class MuJoCoArm:
             self.stop(StopReason.WATCHDOG)
         state = self._state  # made from this very MjData after the last step
         q, dq = state.q, state.dq
-        tau = self._observer.gravity.copy()  # g at this q, computed by the last update
-        if self._stopped or (self._torque_command is None and self._impedance_command is None):
-            tau += impedance_torque(q, dq, self._q_hold, self._zero,
-                                    stiffness=self._hold_stiffness, damping=self._hold_damping,
-                                    max_error=self.limits.max_position_error)
-        elif self._torque_command is not None:
-            tau += self._torque_command
-        else:  # impedance_torque, inlined: this runs every cycle
-            command = self._impedance_command
-            error = np.minimum(np.maximum(command.q_des - q, self._neg_error_bound),
-                               self.limits.max_position_error)
-            tau += command.stiffness * error
-            tau += command.damping * (command.dq_des - dq)
-            tau += command.feedforward
-        tau = saturate(tau, self.limits.torque_limits)
+        gravity = self._observer.gravity  # g at this q, computed by the last update
+        command = self._impedance_command
+        if self._stopped or (self._torque_command is None and command is None):
+            tau = gravity + impedance_torque(
+                q, dq, self._q_hold, self._zero, stiffness=self._hold_stiffness,
+                damping=self._hold_damping, max_error=self.limits.max_position_error)
+        elif command is None:
+            tau = gravity + self._torque_command
+        else:  # impedance_torque, inlined into one scratch vector: this runs every cycle
+            tau = gravity + command.feedforward  # a fresh array: it becomes tau_measured
+            term = self._scratch
+            np.subtract(command.q_des, q, out=term)
+            np.maximum(term, self._neg_error_bound, out=term)
+            np.minimum(term, self._error_bound, out=term)
+            term *= command.stiffness
+            tau += term
+            np.subtract(command.dq_des, dq, out=term)
+            term *= command.damping
+            tau += term
+        # saturate(), inlined with the negated limits kept
+        np.maximum(tau, self._neg_torque_limits, out=tau)
+        np.minimum(tau, self._torque_limits, out=tau)
         data.ctrl[:] = tau
-        self._apply_push()
+        if self._pushing or self._push_in_qfrc:
+            self._apply_push()
         mujoco.mj_step(self._model, data)
         self._tau_applied = tau
         q_new, dq_new = data.qpos.copy(), data.qvel.copy()
-        tau_ext = self._observer.update(self._pin_q(q_new), dq_new, tau, self._dt)
-        self._state = self._make_state(tau_ext, q_new, dq_new)
+        observer = self._observer
+        tau_ext = observer.update(self._pin_q(q_new), dq_new, tau, self._dt)
+        self._state = state = self._make_state(
+            tau_ext, q_new, dq_new, observer.frame_kinematics(self.scene.hand_frame))
         if not self._stopped:
-            reason = check_safety(self._state.dq, self._state.ee_wrench[:3], self.limits)
+            reason = check_safety(dq_new, state.ee_wrench[:3], self.limits)
             if reason is not None:
                 self.stop(reason)
         return self._state
@@ -255,18 +277,22 @@ class MuJoCoArm:
                           data.qfrc_applied)
 
     def _make_state(self, tau_ext: np.ndarray, q: np.ndarray | None = None,
-                    dq: np.ndarray | None = None) -> ArmState:
-        """The state from the MjData now; q, dq: fresh copies of qpos, qvel if at hand."""
+                    dq: np.ndarray | None = None,
+                    kinematics: tuple[np.ndarray, pin.SE3] | None = None) -> ArmState:
+        """The state from the MjData now; q, dq: fresh copies of qpos, qvel if at hand;
+        kinematics: the hand's Jacobian and placement at q if at hand (the observer's)."""
         data = self._data
         q = data.qpos.copy() if q is None else q
         dq = data.qvel.copy() if dq is None else dq
-        model, pin_data = self._pin_model, self._pin_data
-        jacobian = pin.computeFrameJacobian(model, pin_data, self._pin_q(q),
-                                            self.scene.hand_frame, pin.LOCAL_WORLD_ALIGNED)
-        pin.updateFramePlacement(model, pin_data, self.scene.hand_frame)
-        placement = pin_data.oMf[self.scene.hand_frame]
+        if kinematics is None:
+            model, pin_data, frame = self._pin_model, self._pin_data, self.scene.hand_frame
+            jacobian = pin.computeFrameJacobian(model, pin_data, self._pin_q(q), frame,
+                                                pin.LOCAL_WORLD_ALIGNED)
+            placement = pin.updateFramePlacement(model, pin_data, frame)
+        else:
+            jacobian, placement = kinematics
         wrench = estimate_wrench(jacobian, tau_ext, damping=self._wrench_damping)
-        return ArmState(
+        return _arm_state(
             time=float(data.time),
             q=q,
             dq=dq,

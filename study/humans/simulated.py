@@ -142,6 +142,12 @@ class SimulatedHuman:
         self._person = np.asarray(scene.person_position, dtype=float)
         self._axis_weights = np.array([params.horizontal_weight, params.horizontal_weight, 1.0])
         self._noise = np.zeros(6)
+        # the noise process's constants (params are frozen): decay per decision and
+        # sqrt(1 - decay^2) x the stationary standard deviation per axis
+        self._noise_decay = math.exp(-params.decision_period / params.noise_correlation_time)
+        self._noise_scale = None if params.noise_force == 0 and params.noise_torque == 0 else (
+            math.sqrt(1 - self._noise_decay**2)
+            * np.repeat([params.noise_force, params.noise_torque], 3))
         self._wrench = np.zeros(6)
         self._pushing = False
         self._since: float | None = None  # when the current wish to switch began
@@ -212,15 +218,12 @@ class SimulatedHuman:
         return self._wrench
 
     def _advance_noise(self) -> None:
-        p = self.params
-        if p.noise_force == 0 and p.noise_torque == 0:
+        if self._noise_scale is None:
             return
         # Ornstein-Uhlenbeck: stationary standard deviation (noise_force, noise_torque) per
         # axis, correlation time noise_correlation_time: a person's error persists for a
         # while instead of averaging out at the decision rate.
-        decay = math.exp(-p.decision_period / p.noise_correlation_time)
-        scale = np.repeat([p.noise_force, p.noise_torque], 3)
-        self._noise = decay * self._noise + math.sqrt(1 - decay**2) * scale * (
+        self._noise = self._noise_decay * self._noise + self._noise_scale * (
             self._rng.standard_normal(6)
         )
 

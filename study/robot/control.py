@@ -6,7 +6,9 @@ speed, interaction force) every backend applies. Pure numerics: no clocks, no I/
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Any, TypeVar
 
 import numpy as np
 import pinocchio as pin
@@ -19,6 +21,31 @@ from study.robot.types import Trajectory
 # milliradians, soft enough that a push of tens of newtons visibly deflects the hand.
 PANDA_STIFFNESS = (600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0)
 PANDA_DAMPING = (50.0, 50.0, 50.0, 20.0, 20.0, 20.0, 10.0)
+
+
+_T = TypeVar("_T")
+
+
+def fast_constructor(cls: type[_T]) -> Callable[..., _T]:
+    """A keyword-only constructor for the frozen dataclass ``cls`` that fills the instance
+    dict directly instead of one ``object.__setattr__`` per field (the generated
+    ``__init__`` costs a few microseconds, which a 1 kHz loop that builds a command and a
+    state per cycle notices). The result equals ``cls(**fields)``. Callers pass every
+    field; a class with ``__slots__`` or a ``__post_init__`` (which the shortcut would
+    skip) gets its ordinary constructor instead.
+    """
+    if "__slots__" in cls.__dict__ or hasattr(cls, "__post_init__"):
+        return cls
+    fields(cls)  # TypeError for anything but a dataclass
+    new = object.__new__
+
+    def make(**values: Any) -> _T:
+        instance = new(cls)
+        instance.__dict__.update(values)
+        return instance
+
+    make.__doc__ = f"{cls.__name__}(**fields), filled in directly"
+    return make
 
 
 def _vector(value: object, dof: int, name: str) -> np.ndarray:
@@ -63,37 +90,51 @@ class ControlLimits:
         return self.torque_limits.size
 
 
+_impedance_command = fast_constructor(ImpedanceCommand)
+
+
 class TrackingReference:
     """Position and velocity set-points along a plan, for evaluation at 1 kHz.
 
     A clamped cubic spline through the plan's waypoints (zero velocity at start and goal,
     continuous acceleration), so velocity set-points exist and do not jump at waypoints;
     held at the end points outside the plan's time span. The coefficients are unpacked
-    once per plan so that :meth:`at` costs a bisection and a Horner step.
+    once per plan so that :meth:`at` costs a bisection and one small product.
     """
 
     def __init__(self, trajectory: Trajectory) -> None:
         spline = CubicSpline(trajectory.times, trajectory.waypoints, bc_type="clamped")
         self.trajectory = trajectory
         self._breaks = [float(t) for t in trajectory.times]
-        # (segment, power, dof) with power 3, 2, 1, 0
-        self._coefficients = np.ascontiguousarray(np.moveaxis(spline.c, 0, 1))
-        self._start = trajectory.waypoints[0].copy()
-        self._end = trajectory.waypoints[-1].copy()
-        self._zero = np.zeros(trajectory.dof)
+        self._first, self._last = self._breaks[0], self._breaks[-1]
+        # (segment, power, 2 dof) for powers s^3, s^2, s, 1: position coefficients in the
+        # first dof columns, velocity coefficients (3 c3 s^2 + 2 c2 s + c1) in the others,
+        # so one (4,) x (4, 2 dof) product gives both
+        c = np.moveaxis(spline.c, 0, 1)  # (segment, power 3..0, dof)
+        velocity = np.zeros_like(c)
+        velocity[:, 1], velocity[:, 2], velocity[:, 3] = 3.0 * c[:, 0], 2.0 * c[:, 1], c[:, 2]
+        self._coefficients = np.ascontiguousarray(np.concatenate([c, velocity], axis=2))
+        self._dof = trajectory.dof
+        zero = np.zeros(trajectory.dof)
+        self._rest_start = np.concatenate([trajectory.waypoints[0], zero])
+        self._rest_end = np.concatenate([trajectory.waypoints[-1], zero])
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(q_des, dq_des), both (dof,), at time ``t`` seconds on the plan's clock."""
-        if t <= self._breaks[0]:
-            return self._start.copy(), self._zero.copy()
-        if t >= self._breaks[-1]:
-            return self._end.copy(), self._zero.copy()
-        segment = bisect.bisect_right(self._breaks, t) - 1
-        s = t - self._breaks[segment]
-        # position and velocity in one small product: (2, 4) powers of s x (4, dof)
-        both = np.array([[s * s * s, s * s, s, 1.0], [3.0 * s * s, 2.0 * s, 1.0, 0.0]]
-                        ) @ self._coefficients[segment]
-        return both[0], both[1]
+        both = self.stacked_at(t)
+        dof = self._dof
+        return both[:dof], both[dof:]
+
+    def stacked_at(self, t: float) -> np.ndarray:
+        """q_des and dq_des at time ``t`` stacked into one new (2 dof,) vector."""
+        if t <= self._first:
+            return self._rest_start.copy()
+        if t >= self._last:
+            return self._rest_end.copy()
+        breaks = self._breaks
+        segment = bisect.bisect_right(breaks, t) - 1
+        s = t - breaks[segment]
+        return np.dot(np.array((s * s * s, s * s, s, 1.0)), self._coefficients[segment])
 
 
 def saturate(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
@@ -107,10 +148,12 @@ def check_safety(dq: np.ndarray, hand_force: np.ndarray,
     hand force norm > force_limit (hand_force (3,) N); ERROR for a non-finite speed (a
     diverged simulation or a broken sensor). Speed is checked first because an arm out of
     control is the bigger danger."""
-    excess = np.maximum.reduce(np.abs(dq) - limits.velocity_limits)
-    if not excess <= 0.0:  # also true for NaN
-        return StopReason.VELOCITY_LIMIT if np.isfinite(excess) else StopReason.ERROR
-    if float(hand_force @ hand_force) > limits.force_limit**2:
+    # Three small C calls on the path every cycle takes (ndarray.all goes through Python);
+    # the rare failure is sorted out after. NaN <= limit is False: a NaN counts as a fault.
+    if np.count_nonzero(np.abs(dq) <= limits.velocity_limits) != dq.size:
+        return (StopReason.VELOCITY_LIMIT if np.all(np.isfinite(dq)) else StopReason.ERROR)
+    fx, fy, fz = hand_force.tolist()
+    if fx * fx + fy * fy + fz * fz > limits.force_limit * limits.force_limit:
         return StopReason.FORCE_LIMIT
     return None
 
@@ -194,10 +237,12 @@ class PlanTracker:
         self.gains = gains
         self.blend_time = float(blend_time)
         self.reference = TrackingReference(trajectory)
+        self._dof = trajectory.dof
         self._zero = np.zeros(trajectory.dof)
-        self._offset = self._zero
-        self._offset_rate = self._zero
         self._blend_start = -np.inf
+        # (4, 2 dof): how the offset o and offset rate r of a replan enter the stacked
+        # set-point [q | dq]: rows [o | 0], [T r | 0], [0 | o / T], [0 | r]
+        self._blend_basis = np.zeros((4, 2 * trajectory.dof))
 
     @property
     def trajectory(self) -> Trajectory:
@@ -205,16 +250,17 @@ class PlanTracker:
 
     def set_point(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(q_des, dq_des), both (dof,), at time t, including any replan blending."""
-        q, dq = self.reference.at(t)
+        both = self.reference.stacked_at(t)
         s = (t - self._blend_start) / self.blend_time
         if s < 1.0:
             s = max(s, 0.0)
+            # cubic Hermite weights of the offset (h00) and of its rate (h10), and their
+            # derivatives in s; the basis carries the 1 / blend_time of d/dt
             h00, h10 = (2 * s - 3) * s * s + 1, ((s - 2) * s + 1) * s
             d00, d10 = (6 * s - 6) * s, (3 * s - 4) * s + 1
-            rate = self.blend_time * self._offset_rate
-            q = q + h00 * self._offset + h10 * rate
-            dq = dq + (d00 * self._offset + d10 * rate) / self.blend_time
-        return q, dq
+            both += np.dot(np.array((h00, h10, d00, d10)), self._blend_basis)
+        dof = self._dof
+        return both[:dof], both[dof:]
 
     def retarget(self, trajectory: Trajectory, t: float) -> None:
         """Track ``trajectory`` from time t on (a replan), blending from the current
@@ -222,11 +268,18 @@ class PlanTracker:
         q_old, dq_old = self.set_point(t)
         self.reference = TrackingReference(trajectory)
         q_new, dq_new = self.reference.at(t)
-        self._offset, self._offset_rate = q_old - q_new, dq_old - dq_new
+        offset, offset_rate = q_old - q_new, dq_old - dq_new
+        dof, blend_time = self._dof, self.blend_time
+        basis = np.zeros((4, 2 * dof))
+        basis[0, :dof] = offset
+        basis[1, :dof] = blend_time * offset_rate
+        basis[2, dof:] = offset / blend_time
+        basis[3, dof:] = offset_rate
+        self._blend_basis = basis
         self._blend_start = t
 
     def command(self, t: float) -> ImpedanceCommand:
         """The set-point at time t as a joint impedance command (the gains, no feedforward)."""
         q_des, dq_des = self.set_point(t)
-        return ImpedanceCommand(q_des=q_des, dq_des=dq_des, stiffness=self.gains.stiffness,
-                                damping=self.gains.damping, feedforward=self._zero)
+        return _impedance_command(q_des=q_des, dq_des=dq_des, stiffness=self.gains.stiffness,
+                                  damping=self.gains.damping, feedforward=self._zero)

@@ -6,12 +6,19 @@ and the learners (Phi(xi_c) - Phi(xi), Eq. 7 and 10). Conventions are those of `
 Definitions (waypoints xi = (q_0, ..., q_{N-1}), (N, dof) joint angles; hand = cup frame):
 - efficiency: sum_{k=1}^{N-1} ||q_k - q_{k-1}||^2 (the fixed-weight term of the study);
 - table: sum_{k=1}^{N-1} (z_k - table_height), the hand's height above the table;
-- cup: sum_{k=1}^{N-1} (1 - a_k . e_z) with a_k the cup's axis in the world, i.e.
-  1 - cos(tilt): 0 upright, 1 on its side, 2 upside down. The study's lab code used
-  |R00| + |R10| of the hand's x-axis, which is not differentiable where the cup is
-  upright; 1 - cos(tilt) is smooth, has the same zero and grows monotonically with the tilt
-  (about tilt^2 / 2 for small tilts), and does not vanish when the cup is upside down
-  (unlike the squared horizontal norm sin^2(tilt)).
+- cup: sum_{k=1}^{N-1} (1 - max(0, a_k . e_z)^2) with a_k the cup's axis in the world: the
+  squared horizontal part of the axis, sin^2(tilt), while the cup is at most horizontal, and
+  1 beyond. 0 upright, 1 on its side and from there on (saturated). Why this form: the
+  study's |R00| + |R10| (the horizontal part of the axis, L1) is not differentiable where
+  the cup is upright, and like any horizontal-part measure it falls back to 0 when the cup
+  is upside down; an earlier 1 - cos(tilt) kept growing to 2 upside down, so a slightly
+  negative learned cup weight (noisy all-at-once updates give -0.05) made the planner turn
+  the cup over and drive the wrist into the table. Saturating at horizontal keeps the
+  study's meaning (how far from upright, largest on its side) and gives a negative weight
+  nothing to gain past 90 degrees. The term is C1 (its slope -2 a_z vanishes at a_z = 0 from
+  both sides), twice differentiable except on the horizon; rotation about the vertical does
+  not change it (the L1 form would). Limitation: past horizontal its gradient is zero, so
+  it cannot right a cup that starts upside down (no task does).
 - person: sum_{k=1}^{N-1} s(r - d_k), d_k the horizontal distance of the hand to the
   participant, r = 0.4 m, s a hinge max(0, x) whose kink is rounded quadratically over
   ``smoothing`` metres (s(x) = x^2 / (2 w) for 0 < x < w, x - w / 2 above) so that its
@@ -19,14 +26,19 @@ Definitions (waypoints xi = (q_0, ..., q_{N-1}), (N, dof) joint angles; hand = c
 
 Second derivatives of the hand position p and cup axis a come from the Jacobian alone:
 for a serial chain of revolute joints with world axes w_j,
-d^2 p / dq_i dq_j = w_i x (d p / dq_j) and d^2 a / dq_i dq_j = w_i x (w_j x a), i <= j.
+d^2 p / dq_i dq_j = w_i x (d p / dq_j) and d^2 a / dq_i dq_j = w_i x (w_j x a), i <= j;
+the same holds for the centre of every collision sphere of ``scene.table_spheres`` (whose
+Jacobian columns past its joint are zero), which the planner keeps above the table.
 (Pinocchio's kinematic Hessian is not used: a check of it against finite differences
 failed here; ours is tested against finite differences in tests/robot/test_features.py.)
+Forward kinematics run batched over all waypoints in numpy on the chain read from the
+Pinocchio model (joint placements and axes): one pass for the whole trajectory instead of
+one Pinocchio call per waypoint, which the planner's midpoint checks made the bottleneck;
+tested equal to Pinocchio's frame placement and Jacobian to 1e-12.
 """
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -34,7 +46,7 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
-from study.robot.scene import Scene, to_pin_q
+from study.robot.scene import Scene
 
 PERSON_RADIUS = 0.4  # m, the study's r
 PERSON_SMOOTHING = 0.02  # m, width over which the person hinge is rounded
@@ -46,13 +58,25 @@ class HandKinematics:
 
     position: (N, 3) world positions; axis: (N, 3) cup axes in the world;
     linear, angular: (N, 3, dof) world-aligned Jacobians w.r.t. the joint angles (None when
-    only values were asked for).
+    only values were asked for). sphere_position: (N, S, 3) world centres of the scene's
+    table spheres (S = 0 without them); sphere_linear: (N, S, 3, dof) their Jacobians.
     """
 
     position: np.ndarray
     axis: np.ndarray
     linear: np.ndarray | None = None
     angular: np.ndarray | None = None
+    sphere_position: np.ndarray | None = None
+    sphere_linear: np.ndarray | None = None
+
+    def sphere_height_hessian(self, rows: np.ndarray, spheres: np.ndarray) -> np.ndarray:
+        """d^2 z / dq_i dq_j of the sphere centres at (waypoint rows[a], sphere spheres[a]),
+        (A, dof, dof): (w_i x dp/dq_j)_z for i <= j, symmetrised."""
+        w = self.angular[rows]  # (A, 3, dof)
+        dp = self.sphere_linear[rows, spheres]  # (A, 3, dof)
+        c = w[:, 0, :, None] * dp[:, 1, None, :] - w[:, 1, :, None] * dp[:, 0, None, :]
+        upper = np.triu(np.ones(c.shape[-2:], dtype=bool))
+        return np.where(upper, c, c.swapaxes(-1, -2))
 
     @cached_property
     def _position_hessian(self) -> np.ndarray:
@@ -91,32 +115,127 @@ def _symmetrise_upper(c: np.ndarray) -> np.ndarray:
     return np.where(upper, c, c.swapaxes(-1, -2))
 
 
+@dataclass(frozen=True)
+class _Chain:
+    """The arm's serial chain as Pinocchio models it, for kinematics batched over waypoints.
+
+    parent: (J,) parent joint index (-1: the base); rotation, translation: (J, 3, 3), (J, 3)
+    each joint's placement in its parent; axis: (J, 3) unit rotation axis in the joint frame;
+    joint: (J,) Pinocchio joint ids (1..J).
+    """
+
+    parent: np.ndarray
+    rotation: np.ndarray
+    translation: np.ndarray
+    axis: np.ndarray
+
+    @cached_property
+    def rodrigues(self) -> tuple[np.ndarray, np.ndarray]:
+        """(P [u]x, P [u]x^2), (J, 3, 3) each, P the placement rotation: so that the joint's
+        rotation in its parent is P + sin q P [u]x + (1 - cos q) P [u]x^2."""
+        u = self.axis
+        zero = np.zeros(len(u))
+        cross = np.stack([np.stack([zero, -u[:, 2], u[:, 1]], -1),
+                          np.stack([u[:, 2], zero, -u[:, 0]], -1),
+                          np.stack([-u[:, 1], u[:, 0], zero], -1)], axis=1)  # fmt: skip
+        return self.rotation @ cross, self.rotation @ cross @ cross
+
+
+_CHAINS: dict[tuple[str, int], _Chain] = {}  # per robot (models are never modified)
+
+
+def _chain(scene: Scene) -> _Chain:
+    """The chain of ``scene.pin_model`` (revolute joints only), read from Pinocchio once."""
+    key = (scene.robot_name, int(scene.pin_model.njoints))
+    if key not in _CHAINS:
+        model = scene.pin_model
+        data = model.createData()
+        q = pin.neutral(model)
+        jacobian = pin.computeJointJacobians(model, data, q)  # WORLD frame, at neutral
+        parents, rotations, translations, axes = [], [], [], []
+        for j in range(1, model.njoints):
+            if model.joints[j].nv != 1:
+                raise ValueError(f"joint {model.names[j]} is not revolute")
+            placement = model.jointPlacements[j]
+            parents.append(model.parents[j] - 1)
+            rotations.append(placement.rotation)
+            translations.append(placement.translation)
+            axes.append(data.oMi[j].rotation.T @ jacobian[3:, model.joints[j].idx_v])
+        _CHAINS[key] = _Chain(parent=np.array(parents), rotation=np.array(rotations),
+                              translation=np.array(translations), axis=np.array(axes))  # fmt: skip
+    return _CHAINS[key]
+
+
+def _joint_placements(scene: Scene, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations (N, J, 3, 3) and origins (N, J, 3) of every joint frame (the same
+    forward kinematics as Pinocchio's, batched over the waypoints; tested against it)."""
+    chain = _chain(scene)
+    n, count = waypoints.shape[0], len(chain.parent)
+    rotation = np.empty((n, count, 3, 3))
+    origin = np.empty((n, count, 3))
+    # Rodrigues: exp(q [u]x) = I + sin q [u]x + (1 - cos q) [u]x^2, for all waypoints at once
+    once, twice = chain.rodrigues
+    sine = np.sin(waypoints)[:, :, None, None]
+    versine = (1 - np.cos(waypoints))[:, :, None, None]
+    locals_ = chain.rotation + sine * once + versine * twice  # (N, J, 3, 3)
+    for j in range(count):
+        local = locals_[:, j]
+        parent = chain.parent[j]
+        if parent < 0:
+            rotation[:, j] = local
+            origin[:, j] = chain.translation[j]
+        else:
+            rotation[:, j] = rotation[:, parent] @ local
+            origin[:, j] = origin[:, parent] + rotation[:, parent] @ chain.translation[j]
+    return rotation, origin
+
+
 def hand_kinematics(
     scene: Scene, waypoints: np.ndarray, *, jacobians: bool = True, pin_data=None
 ) -> HandKinematics:
-    """Forward kinematics (and Jacobians) of the hand at every waypoint (N >= 1, dof)."""
+    """Forward kinematics (and Jacobians) of the hand and of the table spheres at every
+    waypoint (N >= 1, dof), batched over the waypoints (``pin_data`` is not needed)."""
     waypoints = _check_waypoints(scene, waypoints, minimum=1)
     model, frame = scene.pin_model, scene.hand_frame
-    data = model.createData() if pin_data is None else pin_data
-    n = waypoints.shape[0]
-    q_pin = to_pin_q(scene, waypoints)
-    position = np.empty((n, 3))
-    rotation = np.empty((n, 3, 3))
-    linear = np.empty((n, 3, scene.dof)) if jacobians else None
-    angular = np.empty((n, 3, scene.dof)) if jacobians else None
-    for k in range(n):
-        if jacobians:
-            jac = pin.computeFrameJacobian(model, data, q_pin[k], frame, pin.LOCAL_WORLD_ALIGNED)
-            linear[k] = jac[:3]
-            angular[k] = jac[3:]
-            placement = data.oMf[frame]
-        else:
-            pin.forwardKinematics(model, data, q_pin[k])
-            placement = pin.updateFramePlacement(model, data, frame)
-        position[k] = placement.translation
-        rotation[k] = placement.rotation
+    spheres = scene.table_spheres
+    n, dof = waypoints.shape
+    joint_rotation, joint_origin = _joint_placements(scene, waypoints)
+    hand_joint = int(model.frames[frame].parentJoint) - 1
+    local = model.frames[frame].placement
+    rotation = joint_rotation[:, hand_joint] @ local.rotation
+    position = joint_origin[:, hand_joint] + joint_rotation[:, hand_joint] @ local.translation
     axis = rotation @ scene.cup_axis
-    return HandKinematics(position=position, axis=axis, linear=linear, angular=angular)
+    if spheres is None:
+        sphere_position = np.zeros((n, 0, 3))
+    else:
+        which = spheres.joint - 1
+        sphere_position = (joint_rotation[:, which] @ spheres.center[:, :, None])[..., 0] + (
+            joint_origin[:, which]
+        )
+    if not jacobians:
+        return HandKinematics(position=position, axis=axis, sphere_position=sphere_position)
+    # joint j turns about the world axis w_j through its origin o_j: a point p fixed past
+    # it moves with w_j x (p - o_j) = w_j x p + v_j, v_j = o_j x w_j
+    # (components written out: np.cross costs more than the rest of this function)
+    angular = (joint_rotation @ _chain(scene).axis[:, :, None])[..., 0].transpose(0, 2, 1)
+    wx, wy, wz = angular[:, 0], angular[:, 1], angular[:, 2]  # (N, dof)
+    ox, oy, oz = (joint_origin[:, :, c] for c in range(3))
+    vx, vy, vz = oy * wz - oz * wy, oz * wx - ox * wz, ox * wy - oy * wx
+    px, py, pz = (position[:, c, None] for c in range(3))
+    linear = np.stack([vx + wy * pz - wz * py, vy + wz * px - wx * pz,
+                       vz + wx * py - wy * px], axis=1)  # fmt: skip
+    sx, sy, sz = (sphere_position[:, :, c, None] for c in range(3))  # (N, S, 1)
+    wx, wy, wz, vx, vy, vz = (a[:, None] for a in (wx, wy, wz, vx, vy, vz))  # (N, 1, dof)
+    sphere_linear = np.stack([vx + wy * sz - wz * sy, vy + wz * sx - wx * sz,
+                              vz + wx * sy - wy * sx], axis=2)  # fmt: skip
+    if spheres is not None:
+        last = np.array([model.joints[int(j)].idx_v for j in spheres.joint])
+        moves = np.arange(dof)[None, :] <= last[:, None]  # (S, dof): joints before it
+        sphere_linear = sphere_linear * moves[None, :, None, :]
+    return HandKinematics(
+        position=position, axis=axis, linear=linear, angular=angular,
+        sphere_position=sphere_position, sphere_linear=sphere_linear,
+    )  # fmt: skip
 
 
 def _check_waypoints(scene: Scene, waypoints: np.ndarray, minimum: int = 2) -> np.ndarray:
@@ -160,14 +279,25 @@ class TableFeature:
 
 @dataclass(frozen=True)
 class CupFeature:
-    """1 - cos(tilt of the cup's axis from upright), summed over waypoints 1..N-1."""
+    """1 - max(0, cos tilt)^2: sin^2(tilt) up to horizontal, then 1; summed over waypoints
+    1..N-1 (module docstring: why this form)."""
 
     name: str = "cup"
 
     def terms(self, kin: HandKinematics, order: int) -> Terms:
-        value = 1.0 - kin.axis[:, 2]
-        gradient = -kin.axis_jacobian()[:, 2, :] if order >= 1 else None
-        hessian = -kin.axis_hessian()[:, 2] if order >= 2 else None
+        up = np.maximum(0.0, kin.axis[:, 2])  # cos(tilt) while above the horizon, else 0
+        value = 1.0 - up**2
+        if order == 0:
+            return _skip_start(value, None, None)
+        dz = kin.axis_jacobian()[:, 2, :]
+        gradient = -2 * up[:, None] * dz
+        hessian = None
+        if order >= 2:
+            above = (kin.axis[:, 2] > 0).astype(float)
+            hessian = -2 * (
+                above[:, None, None] * dz[:, :, None] * dz[:, None, :]
+                + up[:, None, None] * kin.axis_hessian()[:, 2]
+            )
         return _skip_start(value, gradient, hessian)
 
 
@@ -253,7 +383,7 @@ class FeatureSet:
     """A named, ordered tuple of features evaluated together (one kinematics pass).
 
     ``names`` may contain "efficiency", "table", "cup" and "person"; results follow that
-    order. Each thread gets its own Pinocchio workspace, so one instance may be shared (the
+    order. Kinematics keep no workspace (numpy, batched), so one instance may be shared (the
     trial loop evaluates Phi while a worker thread replans).
     """
 
@@ -267,14 +397,10 @@ class FeatureSet:
         self.scene = scene
         self.names = names
         self._hand = {name: make_feature(scene, name) for name in names if name != "efficiency"}
-        self._local = threading.local()
 
     def kinematics(self, waypoints: np.ndarray, *, jacobians: bool = True) -> HandKinematics:
-        """Hand kinematics at every waypoint (N, dof), in this thread's workspace."""
-        data = getattr(self._local, "data", None)
-        if data is None:
-            data = self._local.data = self.scene.pin_model.createData()
-        return hand_kinematics(self.scene, waypoints, jacobians=jacobians, pin_data=data)
+        """Hand and table-sphere kinematics at every waypoint (N, dof)."""
+        return hand_kinematics(self.scene, waypoints, jacobians=jacobians)
 
     def evaluate(self, waypoints: np.ndarray) -> np.ndarray:
         """Phi(xi), (F,), for waypoints (N, dof)."""

@@ -6,9 +6,9 @@ motors apply), so what the learner sees in simulation is what it would see on ha
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dposv
 
 
 class MomentumObserver:
@@ -36,6 +36,7 @@ class MomentumObserver:
         self._data = model.createData()
         self._gain = gain_array
         self._damping = np.array(model.damping, dtype=float)
+        self._damping_matrix = np.diag(self._damping)
         self._integral = np.zeros(model.nv)
         self._residual = np.zeros(model.nv)
         self._started = False
@@ -59,6 +60,7 @@ class MomentumObserver:
         self.gravity = pin.computeGeneralizedGravity(self._model, self._data, q).copy()
         self._residual = np.zeros(self._model.nv)
         self._started = True
+        self._kinematics_ready = False  # crba and gravity alone leave no joint Jacobians
 
     def update(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, dt: float) -> np.ndarray:
         """Advance one sample and return the estimate of tau_ext (nv,), N m.
@@ -71,21 +73,41 @@ class MomentumObserver:
             self.reset(q, dq)
             return self._residual.copy()
         model, data = self._model, self._data
-        momentum = pin.crba(model, data, q) @ dq
-        coriolis = pin.computeCoriolisMatrix(model, data, q, dq)
-        gravity = pin.computeGeneralizedGravity(model, data, q)
-        self.gravity = gravity.copy()
+        # M dq and C^T dq as dq M and dq C: M is symmetric, and a row vector times the matrix
+        # skips a transposed view (this runs every control cycle; every call counts).
+        momentum = dq @ pin.crba(model, data, q)
+        # the joint damping folded in: dq (C - diag(D)) = C^T dq - D dq
+        # (a new array: what Pinocchio returns may be a view of its data)
+        rate = dq @ (pin.computeCoriolisMatrix(model, data, q, dq) - self._damping_matrix)
+        gravity = pin.computeGeneralizedGravity(model, data, q).copy()
+        self.gravity = gravity
         # Rectangle rule with the previous residual: exact for the semi-implicit Euler step
         # of the simulator up to O(dt) in the change of M over one sample.
-        rate = coriolis.T @ dq
         rate += tau
         rate -= gravity
-        rate -= self._damping * dq
         rate += self._residual
         rate *= dt
         self._integral += rate
-        self._residual = self._gain * (momentum - self._integral)
+        momentum -= self._integral
+        momentum *= self._gain
+        self._residual = momentum
+        self._kinematics_ready = True
         return self._residual.copy()
+
+    def frame_kinematics(self, frame: int) -> tuple[np.ndarray, pin.SE3]:
+        """Jacobian (6, nv) in LOCAL_WORLD_ALIGNED form and world placement of the
+        Pinocchio frame ``frame`` at the q of the last :meth:`update`, from the joint
+        Jacobians and placements its Coriolis pass computed: no second kinematics pass for
+        a controller that needs the hand too. The placement is Pinocchio's own object,
+        overwritten by the next update: copy what you keep."""
+        if not self._kinematics_ready:
+            raise RuntimeError("frame_kinematics needs an update() since the last reset()")
+        model, data = self._model, self._data
+        return (pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED),
+                pin.updateFramePlacement(model, data, frame))
+
+
+_REGULARISERS: dict[tuple[int, float], np.ndarray] = {}  # damping^2 I by (size, damping)
 
 
 def estimate_wrench(jacobian: np.ndarray, tau_ext: np.ndarray, *,
@@ -96,11 +118,19 @@ def estimate_wrench(jacobian: np.ndarray, tau_ext: np.ndarray, *,
     damped least squares w = (J J^T + damping^2 I)^-1 J tau_ext, well defined near
     singularities.
     """
+    jacobian = np.asarray(jacobian, dtype=float)
     jjt = jacobian @ jacobian.T
-    jjt.flat[::7] += damping**2
-    # LAPACK's Cholesky solve directly: numpy.linalg.solve's overhead dominates at 6 x 6
-    # and this runs every control cycle.
-    _, wrench, info = dposv(jjt, jacobian @ tau_ext)
-    if info != 0:
+    n = jjt.shape[0]
+    regulariser = _REGULARISERS.get((n, damping))
+    if regulariser is None:
+        regulariser = _REGULARISERS[n, damping] = damping**2 * np.eye(n)
+    jjt += regulariser
+    # MuJoCo's in-place Cholesky (thin C calls): this runs every control cycle, where
+    # LAPACK through scipy (argument checks, copies) and numpy.linalg.solve cost 2-4 times
+    # as much at 6 x 6. A pivot below mjMINVAL (1e-15) lowers the rank it reports, so it
+    # refuses what LAPACK's dposv would (pivots <= 0) and pivots too small to divide by.
+    if mujoco.mju_cholFactor(jjt, mujoco.mjMINVAL) != n:
         raise ValueError(f"hand Jacobian is rank deficient beyond damping {damping}")
+    wrench = np.empty(n)
+    mujoco.mju_cholSolve(wrench, jjt, jacobian @ tau_ext)
     return wrench

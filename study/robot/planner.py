@@ -6,8 +6,16 @@ d Phi(xi*(theta)) / d theta (Eq. 8) that the principled one-at-a-time learner ne
 Decision variables are the waypoints after the fixed start (all but the last for a joint
 goal, including the last for a hand-position goal), bounded by the joint limits. The cost is
   C(xi) = efficiency(xi) + theta . Phi(xi)
-          + w_table * sum_k max(0, clearance - height_k)^2   (the arm kept above the table)
-          + w_goal * ||p_{N-1} - goal||^2                  (hand-position goal only)
+          + w_table * sum_k max(0, clearance - height_k)^2     (the cup kept above the table)
+          + w_table * sum_m sum_s max(0, r_s + margin - z_ms)^2 (every body above it too)
+          + w_goal * ||p_{N-1} - goal||^2                    (hand-position goal only)
+with z_ms the height of sphere s of ``scene.table_spheres`` (radius r_s; they cover the
+forearm, wrist, hand, fingers and cup) at every waypoint m and at every midpoint
+(q_k + q_{k+1}) / 2 of the plan's linear interpolation (``Trajectory.at``): a wrist turning
+fast between two waypoints sweeps the cup lower than at either. Whatever the learned
+weights, no plan passes through the table (a negative cup weight may turn the cup on its
+side, but the wrist stays above the table). Midpoint terms couple neighbouring waypoints,
+so the Hessian stays block tridiagonal.
 minimised by projected Newton steps with the exact Hessian (features.py): a warm-started
 replan converges in a few steps, and to the accuracy Eq. 8 needs. L-BFGS-B with analytic
 gradients is available for comparison (``PlannerOptions(method="lbfgsb")``).
@@ -34,7 +42,9 @@ class PlannerOptions:
     """Numerical options of ``ArmPlanner`` (all keyword-only at construction).
 
     clearance: minimum hand height above the table (m; the cup hangs 9 cm below the hand);
-    table_penalty, goal_penalty: weights of the two quadratic penalties; max_iterations:
+    body_margin: minimum gap (m) between the table top and every collision sphere of the
+    arm (``scene.table_spheres``); table_penalty, goal_penalty: weights of the quadratic
+    penalties (table_penalty for both table hinges); max_iterations:
     iterations per plan; gradient_tolerance: max-abs projected gradient at which a plan
     counts as converged; method: "newton" (projected Newton with the exact Hessian, the
     default) or "lbfgsb" (scipy's L-BFGS-B with the analytic gradient); keep_hessian: the
@@ -43,6 +53,7 @@ class PlannerOptions:
     """
 
     clearance: float = 0.12
+    body_margin: float = 0.01
     table_penalty: float = 200.0
     goal_penalty: float = 1000.0
     max_iterations: int = 200
@@ -53,8 +64,10 @@ class PlannerOptions:
     def __post_init__(self) -> None:
         if self.method not in ("newton", "lbfgsb"):
             raise ValueError(f"method must be 'newton' or 'lbfgsb', got {self.method!r}")
-        if self.clearance < 0 or self.table_penalty <= 0 or self.goal_penalty <= 0:
-            raise ValueError("clearance must be >= 0 and the penalty weights positive")
+        if self.clearance < 0 or self.body_margin < 0:
+            raise ValueError("clearance and body_margin must be >= 0")
+        if self.table_penalty <= 0 or self.goal_penalty <= 0:
+            raise ValueError("the penalty weights must be positive")
         if self.max_iterations < 1 or not self.gradient_tolerance > 0:
             raise ValueError("max_iterations must be >= 1 and gradient_tolerance positive")
 
@@ -130,6 +143,7 @@ class ArmPlanner:
         # of half-width 2 dof - 1 (kept when variables at bounds are removed)
         self._bandwidth = 2 * dof - 1
         self._optimum_cache: tuple | None = None
+        self._midpoint_cache: tuple | None = None
         self._goal_configuration: np.ndarray | None = None
 
     # ------------------------------------------------------------------------------------
@@ -151,7 +165,7 @@ class ArmPlanner:
             final = None
         waypoints = self._waypoints(x)
         if final is None:  # the solver stopped before evaluating its last iterate
-            kin = self.feature_set.kinematics(waypoints)
+            kin = self._kinematics(waypoints)
             cost, full_gradient, _ = self._cost(waypoints, theta, kin, order=1)
             final = (cost, full_gradient[self._rows].ravel(), kin)
         cost, gradient, kin = final
@@ -177,7 +191,7 @@ class ArmPlanner:
         trace = [self._value(x, theta)]
         for iteration in range(options.max_iterations):
             waypoints = self._waypoints(x)
-            kin = self.feature_set.kinematics(waypoints)
+            kin = self._kinematics(waypoints)
             value, full_gradient, _ = self._cost(waypoints, theta, kin, order=1)
             gradient = full_gradient[self._rows].ravel()
             if self._projected_gradient_norm(x, gradient) <= options.gradient_tolerance:
@@ -307,20 +321,22 @@ class ArmPlanner:
         """C(xi) and dC/dxi (N, dof) for full waypoints (N, dof) (rows of fixed waypoints
         are included but not optimised)."""
         theta = self._check_theta(theta)
-        kin = self.feature_set.kinematics(waypoints)
+        kin = self._kinematics(waypoints)
         value, gradient, _ = self._cost(waypoints, theta, kin, order=1)
         return value, gradient
 
     def _objective(self, x: np.ndarray, theta: np.ndarray) -> tuple[float, np.ndarray]:
         waypoints = self._waypoints(x)
-        kin = self.feature_set.kinematics(waypoints)
+        kin = self._kinematics(waypoints)
         value, gradient, _ = self._cost(waypoints, theta, kin, order=1)
         return value, gradient[self._rows].ravel()
 
     def _cost(self, waypoints: np.ndarray, theta: np.ndarray, kin: HandKinematics, order: int):
-        """C, and for order >= 1 its gradient (N, dof) and the learned features' gradients
-        (F, N, dof), for order 2 also the per-waypoint Hessian blocks (N, dof, dof) of every
-        term except efficiency (whose Hessian is constant)."""
+        """C, and for order >= 1 its gradient (N, dof) and a tuple (blocks, the learned
+        features' gradients (F, N, dof), coupling); for order 2 blocks are the per-waypoint
+        Hessian blocks (N, dof, dof) of every term except efficiency (whose Hessian is
+        constant) and coupling the blocks d^2 C / dq_k dq_{k+1} (N - 1, dof, dof) of the
+        midpoint terms."""
         options = self.options
         value = self.efficiency_weight * efficiency(waypoints)
         terms = self.feature_set.terms(kin, order)
@@ -328,6 +344,10 @@ class ArmPlanner:
         violation = np.maximum(0.0, options.clearance - height)
         violation[0] = 0.0  # the start is given
         value += options.table_penalty * np.sum(violation**2)
+        sphere_violation = self._sphere_violation(kin)
+        value += options.table_penalty * np.sum(sphere_violation**2)
+        midpoints, mid_violation = self._midpoints(waypoints)
+        value += options.table_penalty * np.sum(mid_violation**2)
         for weight, name in zip(theta, self.feature_names, strict=True):
             value += weight * terms[name].value.sum()
         if self.goal_position is not None:
@@ -340,10 +360,24 @@ class ArmPlanner:
         gradient += np.tensordot(theta, feature_gradients, axes=1)
         dz = kin.linear[:, 2, :]
         gradient -= 2 * options.table_penalty * violation[:, None] * dz
+        sphere_dz = kin.sphere_linear[:, :, 2, :]  # (N, S, dof)
+        gradient -= 2 * options.table_penalty * (sphere_violation[:, None, :] @ sphere_dz)[:, 0]
+        # midpoint terms: Jacobians only where a midpoint is below its clearance
+        mids = np.flatnonzero((mid_violation > 0).any(axis=1))
+        if mids.size:
+            active_kin = self._midpoint_kinematics(midpoints, mids)
+            active_violation = mid_violation[mids]
+            mid_dz = active_kin.sphere_linear[:, :, 2, :]
+            mid_gradient = -2 * options.table_penalty * (
+                active_violation[:, None, :] @ mid_dz
+            )[:, 0]  # d / d midpoint
+            # each of a midpoint's two waypoints moves it by half
+            np.add.at(gradient, mids, 0.5 * mid_gradient)
+            np.add.at(gradient, mids + 1, 0.5 * mid_gradient)
         if self.goal_position is not None:
             gradient[-1] += 2 * options.goal_penalty * kin.linear[-1].T @ error
         if order == 1:
-            return float(value), gradient, (None, feature_gradients)
+            return float(value), gradient, (None, feature_gradients, None)
         blocks = np.zeros((waypoints.shape[0], self.scene.dof, self.scene.dof))
         for weight, name in zip(theta, self.feature_names, strict=True):
             blocks += weight * terms[name].hessian
@@ -353,17 +387,78 @@ class ArmPlanner:
             active[:, None, None] * dz[:, :, None] * dz[:, None, :]
             - violation[:, None, None] * position_hessian[:, 2]
         )
+        blocks += self._sphere_hessian(kin, sphere_violation)
+        coupling = np.zeros((waypoints.shape[0] - 1, self.scene.dof, self.scene.dof))
+        if mids.size:  # d^2 / dq_a dq_b of a midpoint term: 1/4 of its Hessian, a, b in k, k+1
+            quarter = 0.25 * self._sphere_hessian(active_kin, active_violation)
+            np.add.at(blocks, mids, quarter)
+            np.add.at(blocks, mids + 1, quarter)
+            coupling[mids] = quarter
         if self.goal_position is not None:
             jac = kin.linear[-1]
             blocks[-1] += 2 * options.goal_penalty * (
                 jac.T @ jac + np.einsum("c,cij->ij", error, position_hessian[-1])
             )
-        return float(value), gradient, (blocks, feature_gradients)
+        return float(value), gradient, (blocks, feature_gradients, coupling)
+
+    def _kinematics(self, waypoints: np.ndarray, *, jacobians: bool = True) -> HandKinematics:
+        """Kinematics at the waypoints (N, dof); those of their midpoints come from the same
+        batched pass and are kept for ``_midpoints`` (the cost asks for them next)."""
+        waypoints = np.asarray(waypoints, dtype=float)
+        midpoints = 0.5 * (waypoints[:-1] + waypoints[1:])
+        both = self.feature_set.kinematics(np.vstack([waypoints, midpoints]),
+                                           jacobians=jacobians)  # fmt: skip
+        n = waypoints.shape[0]
+        mid = _rows_of(both, slice(n, None))
+        violation = self._sphere_violation(mid, skip_start=False)
+        self._midpoint_cache = (waypoints.tobytes(), midpoints, violation,
+                                mid if jacobians else None)  # fmt: skip
+        return _rows_of(both, slice(0, n))
+
+    def _midpoints(self, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Midpoints (N - 1, dof) of the waypoints and their sphere violations (N - 1, S)."""
+        if self._midpoint_cache is None or self._midpoint_cache[0] != waypoints.tobytes():
+            self._kinematics(waypoints, jacobians=False)
+        return self._midpoint_cache[1], self._midpoint_cache[2]
+
+    def _midpoint_kinematics(self, midpoints: np.ndarray, mids: np.ndarray) -> HandKinematics:
+        """Kinematics with Jacobians at the midpoints ``mids``."""
+        kept = self._midpoint_cache[3]
+        if kept is not None and np.array_equal(self._midpoint_cache[1], midpoints):
+            return _rows_of(kept, mids)
+        return self.feature_set.kinematics(midpoints[mids])
+
+    def _sphere_hessian(self, kin: HandKinematics, violation: np.ndarray) -> np.ndarray:
+        """Hessian blocks (n, dof, dof) of w_table * sum_s violation^2 at n configurations."""
+        blocks = np.zeros((violation.shape[0], self.scene.dof, self.scene.dof))
+        rows, spheres = np.nonzero(violation > 0)
+        if rows.size:  # only the spheres below their clearance have curvature
+            gap = violation[rows, spheres]
+            slope = kin.sphere_linear[rows, spheres, 2]  # (A, dof)
+            curvature = kin.sphere_height_hessian(rows, spheres)
+            np.add.at(
+                blocks, rows,
+                2 * self.options.table_penalty * (slope[:, :, None] * slope[:, None, :]
+                                                  - gap[:, None, None] * curvature),
+            )  # fmt: skip
+        return blocks
+
+    def _sphere_violation(self, kin: HandKinematics, *, skip_start: bool = True) -> np.ndarray:
+        """max(0, table + r_s + margin - z_ks), (n, S); zero on the given start."""
+        spheres = self.scene.table_spheres
+        heights = kin.sphere_position[:, :, 2]
+        if spheres is None:
+            return np.zeros(heights.shape)
+        required = self.scene.table_height + spheres.radius + self.options.body_margin
+        violation = np.maximum(0.0, required[None, :] - heights)
+        if skip_start:
+            violation[0] = 0.0
+        return violation
 
     def _value(self, x: np.ndarray, theta: np.ndarray) -> float:
         """C at the variables x (kinematics without Jacobians: the line search's cost)."""
         waypoints = self._waypoints(x)
-        kin = self.feature_set.kinematics(waypoints, jacobians=False)
+        kin = self._kinematics(waypoints, jacobians=False)
         return self._cost(waypoints, theta, kin, order=0)[0]
 
     def _hessian(self, x: np.ndarray, theta: np.ndarray, kin: HandKinematics | None = None):
@@ -371,13 +466,17 @@ class ArmPlanner:
         learned features' gradients (n, F) and C (``kin``: the kinematics at x, if known)."""
         waypoints = self._waypoints(x)
         if kin is None:
-            kin = self.feature_set.kinematics(waypoints)
-        value, gradient, (blocks, feature_gradients) = self._cost(
+            kin = self._kinematics(waypoints)
+        value, gradient, (blocks, feature_gradients, coupling) = self._cost(
             waypoints, theta, kin, order=2
         )
         m, dof = len(self._rows), self.scene.dof
         block_diagonal = np.zeros((m, m, dof, dof))
         block_diagonal[np.arange(m), np.arange(m)] = blocks[self._rows]
+        # the free rows are consecutive waypoints: coupling[rows[i]] joins rows i and i + 1
+        pairs = np.arange(m - 1)
+        block_diagonal[pairs, pairs + 1] = coupling[self._rows[:-1]]
+        block_diagonal[pairs + 1, pairs] = coupling[self._rows[:-1]].transpose(0, 2, 1)
         hessian = self._efficiency_hessian + block_diagonal.transpose(0, 2, 1, 3).reshape(
             m * dof, m * dof
         )
@@ -482,6 +581,14 @@ class ArmPlanner:
                 f"{self.feature_names}, got {theta}"
             )
         return theta
+
+
+def _rows_of(kin: HandKinematics, rows) -> HandKinematics:
+    """The kinematics of some configurations (a slice or index array) of ``kin``."""
+    fields = {name: None if getattr(kin, name) is None else getattr(kin, name)[rows]
+              for name in ("position", "axis", "linear", "angular", "sphere_position",
+                           "sphere_linear")}  # fmt: skip
+    return HandKinematics(**fields)
 
 
 def _band(matrix: np.ndarray, bandwidth: int) -> np.ndarray:

@@ -13,6 +13,9 @@ Conventions (shared by features, planner, control and the MuJoCo backend):
 - the hand frame is the cup frame: origin at the grasp point between the fingertips, its
   z-axis (``cup_axis``) along the cup's axis, pointing out of the cup's opening. The cup is
   held from above (a top grasp), so the cup is upright when the gripper points down.
+- ``table_spheres``: spheres covering the collision geometry of every body that can reach
+  the table (forearm, wrist, hand, fingers, cup), each fixed in a Pinocchio joint frame; the
+  planner keeps them above the table top (``TableSpheres``).
 """
 
 from __future__ import annotations
@@ -62,6 +65,8 @@ class _RobotSpec:
     home: tuple[float, ...]  # rad, cup upright in front of the robot
     # capsule radius (m) per link when meshes are replaced (mesh_dir None); others 1 cm
     capsule_radius: tuple[tuple[str, float], ...] = ()
+    # this link and every body below it can reach the table: covered by ``TableSpheres``
+    table_bodies_from: str = ""
 
 
 _PANDA = _RobotSpec(
@@ -78,6 +83,7 @@ _PANDA = _RobotSpec(
     armature=0.1,
     damping=1.0,
     home=(0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785398),
+    table_bodies_from="panda_link4",  # the elbow and everything after it
 )
 
 _JACO = _RobotSpec(
@@ -97,9 +103,33 @@ _JACO = _RobotSpec(
         ("j2s6s200_link_3", 0.035), ("j2s6s200_link_4", 0.03), ("j2s6s200_link_5", 0.03),
         ("j2s6s200_link_6", 0.03),
     ),
+    table_bodies_from="j2s6s200_link_3",  # the forearm and everything after it
 )
 
 ROBOTS: dict[str, _RobotSpec] = {"panda": _PANDA, "jaco": _JACO}
+SPHERE_SPACING = 0.08  # m, at most this far apart along a body's longest extent
+
+
+@dataclass(frozen=True)
+class TableSpheres:
+    """Spheres covering the bodies that can reach the table, for the planner's hinge.
+
+    joint: (S,) Pinocchio joint id each sphere is fixed to; center: (S, 3) its centre in that
+    joint's frame (m); radius: (S,) m, so that every collision vertex of ``body`` lies in a
+    sphere (a sphere whose centre is ``radius`` above the table top does not touch it);
+    body: (S,) MuJoCo/URDF body names.
+    """
+
+    joint: np.ndarray
+    center: np.ndarray
+    radius: np.ndarray
+    body: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        for name in ("joint", "center", "radius"):
+            array = np.array(getattr(self, name))
+            array.setflags(write=False)
+            object.__setattr__(self, name, array)
 
 
 @dataclass(frozen=True)
@@ -116,7 +146,8 @@ class Scene:
     MuJoCo leaves unlimited); continuous: (dof,) bool; torque_limits (N m) and
     velocity_limits (rad/s): (dof,) absolute limits; damping (N m s/rad), armature
     (kg m^2): (dof,) as set in both engines; home: (dof,) a comfortable configuration with
-    the cup upright; person_position: (3,) m; person_site: MuJoCo site id there.
+    the cup upright; person_position: (3,) m; person_site: MuJoCo site id there;
+    table_spheres: the collision spheres the planner keeps above the table (or None).
     """
 
     robot_name: str
@@ -140,6 +171,7 @@ class Scene:
     armature: np.ndarray
     home: np.ndarray
     timestep: float = TIMESTEP
+    table_spheres: TableSpheres | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -386,6 +418,7 @@ def _build(robot: str) -> Scene:
     home = np.array(spec.home, dtype=float)
     if home.shape != (dof,) or np.any(home < q_lower) or np.any(home > q_upper):
         raise RuntimeError(f"home configuration of {robot} is outside its joint limits")
+    spheres = _table_spheres(spec, mj_model, pin_model, home, continuous)
     return Scene(
         robot_name=robot,
         dof=dof,
@@ -407,7 +440,88 @@ def _build(robot: str) -> Scene:
         damping=np.full(dof, spec.damping),
         armature=np.full(dof, spec.armature),
         home=home,
+        table_spheres=spheres,
     )
+
+
+def _geom_points(mj_model: mujoco.MjModel, mj_data: mujoco.MjData, geom: int) -> np.ndarray:
+    """Points (M, 3) in the world whose convex hull is (about) the collision geom."""
+    kind = mj_model.geom_type[geom]
+    size = mj_model.geom_size[geom]
+    if kind == mujoco.mjtGeom.mjGEOM_MESH:
+        mesh = mj_model.geom_dataid[geom]
+        start = mj_model.mesh_vertadr[mesh]
+        local = mj_model.mesh_vert[start : start + mj_model.mesh_vertnum[mesh]].astype(float)
+    else:
+        angles = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+        ring = np.column_stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)])
+        if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            local = np.concatenate([size[0] * ring + [0, 0, h] for h in (-size[1], size[1])])
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:  # rings along the axis and both caps
+            heights = np.linspace(-size[1], size[1], 5)
+            local = np.concatenate(
+                [size[0] * ring + [0, 0, h] for h in heights]
+                + [[[0, 0, size[1] + size[0]], [0, 0, -size[1] - size[0]]]]
+            )
+        elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+            local = np.array(list(np.ndindex(2, 2, 2)), dtype=float) * 2 - 1
+            local = local * size
+        elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            local = size[0] * np.concatenate([np.eye(3), -np.eye(3)])
+        else:
+            raise RuntimeError(f"no collision points for MuJoCo geom type {kind}")
+    rotation = mj_data.geom_xmat[geom].reshape(3, 3)
+    return mj_data.geom_xpos[geom] + local @ rotation.T
+
+
+def _table_spheres(spec, mj_model, pin_model, home, continuous) -> TableSpheres | None:
+    """Cover each body from ``spec.table_bodies_from`` down the chain by spheres at most
+    ``SPHERE_SPACING`` apart along its principal axis (every collision point lies in the
+    sphere of its nearest centre), computed at ``home`` and expressed in the frame of the
+    Pinocchio joint that moves the body."""
+    if not spec.table_bodies_from:
+        return None
+    mj_data = mujoco.MjData(mj_model)
+    mj_data.qpos[:] = home
+    mujoco.mj_kinematics(mj_model, mj_data)
+    pin_data = pin_model.createData()
+    q_pin = []
+    for j, value in enumerate(home):
+        q_pin += [np.cos(value), np.sin(value)] if continuous[j] else [value]
+    pin.forwardKinematics(pin_model, pin_data, np.array(q_pin))
+    first = mj_model.body(spec.table_bodies_from).id
+    joints, centers, radii, names = [], [], [], []
+    for body in range(1, mj_model.nbody):
+        ancestor = body
+        while ancestor not in (0, first):
+            ancestor = mj_model.body_parentid[ancestor]
+        geoms = [g for g in range(mj_model.ngeom)
+                 if mj_model.geom_bodyid[g] == body and mj_model.geom_contype[g]]  # fmt: skip
+        if ancestor != first or not geoms:
+            continue
+        moving = body
+        while mj_model.body_jntadr[moving] < 0:  # fixed bodies move with their parent
+            moving = mj_model.body_parentid[moving]
+        joint = pin_model.getJointId(mj_model.joint(mj_model.body_jntadr[moving]).name)
+        points = np.concatenate([_geom_points(mj_model, mj_data, g) for g in geoms])
+        mean = points.mean(axis=0)
+        axis = np.linalg.svd(points - mean, full_matrices=False)[2][0]
+        along = (points - mean) @ axis
+        count = max(1, int(np.ceil((along.max() - along.min()) / SPHERE_SPACING)))
+        spacing = (along.max() - along.min()) / count
+        world = mean + np.outer(along.min() + spacing * (np.arange(count) + 0.5), axis)
+        nearest = np.argmin(np.linalg.norm(points[:, None] - world[None], axis=2), axis=1)
+        placement = pin_data.oMi[joint]
+        for k in range(count):
+            if not np.any(nearest == k):
+                continue
+            distance = np.linalg.norm(points[nearest == k] - world[k], axis=1).max()
+            joints.append(joint)
+            centers.append(placement.rotation.T @ (world[k] - placement.translation))
+            radii.append(distance)
+            names.append(mj_model.body(body).name)
+    return TableSpheres(joint=np.array(joints, dtype=int), center=np.array(centers),
+                        radius=np.array(radii), body=tuple(names))  # fmt: skip
 
 
 def load_scene(robot: str = "panda") -> Scene:

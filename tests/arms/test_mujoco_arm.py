@@ -123,3 +123,38 @@ def test_rejects_bad_inputs(scene):
         arm.apply_hand_wrench(np.array([np.nan] * 6))
     arm.command_torque(np.full(7, np.nan))  # a broken controller: stop, don't propagate NaN
     assert arm.read().stop_reason is StopReason.ERROR
+
+
+def test_pushed_state_matches_its_own_kinematics(scene):
+    """The fast per-cycle state (hand pose and wrench from the observer's Pinocchio pass)
+    equals what the state's q gives when computed from scratch."""
+    import dataclasses
+
+    import pinocchio as pin
+
+    from study.arms.base import ArmState
+    from study.robot.observer import estimate_wrench
+
+    arm = MuJoCoArm(scene)
+    arm.apply_hand_wrench(np.array([5.0, -3.0, -12.0, 0.2, 0.0, -0.1]))
+    for _ in range(300):
+        arm.command_impedance(_hold(scene))
+        state = arm.wait_for_next_cycle()
+    assert not state.stopped
+    assert set(vars(state)) == {f.name for f in dataclasses.fields(ArmState)}
+    position, rotation = hand_pose(scene, state.q)
+    np.testing.assert_allclose(state.ee_position, position, atol=1e-12)
+    np.testing.assert_allclose(state.ee_rotation, rotation, atol=1e-12)
+    data = scene.pin_model.createData()
+    jacobian = pin.computeFrameJacobian(scene.pin_model, data, state.q, scene.hand_frame,
+                                        pin.LOCAL_WORLD_ALIGNED)
+    np.testing.assert_allclose(state.ee_wrench,
+                               estimate_wrench(jacobian, state.tau_ext, damping=1e-2),
+                               atol=1e-9)
+    # the push is seen: about the applied 13.4 N after 0.3 s with a 100/s observer
+    assert np.linalg.norm(state.ee_wrench[:3]) > 8.0
+    # and the next cycle's state is a new object, the old one unchanged
+    q_before = state.q.copy()
+    arm.command_impedance(_hold(scene))
+    arm.wait_for_next_cycle()
+    np.testing.assert_array_equal(state.q, q_before)

@@ -101,3 +101,52 @@ def test_limits_reject_bad_values():
         ControlLimits(torque_limits=np.ones(2), velocity_limits=np.array([1.0, -1.0]))
     with pytest.raises(ValueError, match="force_limit"):
         ControlLimits(torque_limits=np.ones(2), velocity_limits=np.ones(2), force_limit=0.0)
+
+
+def test_check_safety_treats_infinite_speed_as_an_error_before_force():
+    limits = ControlLimits(torque_limits=np.full(2, 10.0), velocity_limits=np.full(2, 1.0),
+                           force_limit=20.0)
+    assert check_safety(np.array([np.inf, 0.0]), np.array([50.0, 0.0, 0.0]), limits) is (
+        StopReason.ERROR)
+    # speed before force: both violated names the speed
+    assert check_safety(np.array([0.0, -1.5]), np.array([50.0, 0.0, 0.0]), limits) is (
+        StopReason.VELOCITY_LIMIT)
+    # exactly at the limits is allowed
+    assert check_safety(np.array([1.0, -1.0]), np.array([20.0, 0.0, 0.0]), limits) is None
+
+
+def test_fast_constructor_builds_what_the_dataclass_builds():
+    import dataclasses
+
+    from study.arms.base import ArmState, ImpedanceCommand
+    from study.robot.control import fast_constructor
+
+    a, b = np.arange(3.0), np.ones(3)
+    fast = fast_constructor(ImpedanceCommand)(q_des=a, dq_des=b, stiffness=a, damping=b,
+                                              feedforward=a)
+    assert type(fast) is ImpedanceCommand
+    slow = ImpedanceCommand(q_des=a, dq_des=b, stiffness=a, damping=b, feedforward=a)
+    assert all(getattr(fast, f.name) is getattr(slow, f.name)
+               for f in dataclasses.fields(ImpedanceCommand))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.q_des = b
+    state = fast_constructor(ArmState)(time=1.0, q=a, dq=a, tau_measured=a, tau_ext=a,
+                                       ee_position=a, ee_rotation=a, ee_wrench=a,
+                                       stopped=True, stop_reason=StopReason.WATCHDOG)
+    assert state.stopped and state.stop_reason is StopReason.WATCHDOG and state.time == 1.0
+    # a class that validates keeps its validating constructor
+    assert fast_constructor(ControlLimits) is ControlLimits
+    with pytest.raises(TypeError):
+        fast_constructor(int)
+
+
+def test_tracker_command_is_the_set_point_with_the_gains():
+    trajectory = _trajectory()
+    gains = TrackingGains(np.full(3, 5.0), np.full(3, 1.0))
+    tracker = PlanTracker(trajectory, gains)
+    command = tracker.command(2.5)
+    q, dq = TrackingReference(trajectory).at(2.5)
+    np.testing.assert_array_equal(command.q_des, q)
+    np.testing.assert_array_equal(command.dq_des, dq)
+    assert command.stiffness is gains.stiffness and command.damping is gains.damping
+    np.testing.assert_array_equal(command.feedforward, 0.0)

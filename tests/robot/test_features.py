@@ -121,22 +121,102 @@ def test_values_by_hand():
     assert values[0] == pytest.approx(7 * 0.1**2 + 7 * 0.2**2)
     heights = [hand_pose(scene, q)[0][2] for q in waypoints[1:]]
     assert values[1] == pytest.approx(sum(heights) - 2 * scene.table_height)
-    tilts = [1 - (hand_pose(scene, q)[1] @ scene.cup_axis)[2] for q in waypoints[1:]]
-    assert values[2] == pytest.approx(sum(tilts))
+    axes = [hand_pose(scene, q)[1] @ scene.cup_axis for q in waypoints[1:]]
+    assert values[2] == pytest.approx(sum(a[0] ** 2 + a[1] ** 2 for a in axes))  # upright-ish
     # upright at home: no cup cost; turning joint 7 (about the vertical) keeps it upright
     still = np.stack([scene.home, scene.home, scene.home + np.eye(7)[6]])
     assert Feature(scene, "cup").evaluate(still) == pytest.approx(0.0, abs=1e-12)
 
 
-def test_cup_feature_is_one_minus_cos_tilt():
+@pytest.mark.parametrize("robot", ["panda", "jaco"])
+def test_cup_feature_is_sin_squared_tilt_up_to_horizontal_then_saturates(robot):
+    scene = SCENES[robot]
+    joint = 5 if robot == "panda" else 4  # a wrist joint about a horizontal axis at home
+    cup = Feature(scene, "cup")
+    values, tilts = [], []
+    for turn in np.linspace(0.0, np.pi, 13):
+        tilted = scene.home.copy()
+        tilted[joint] += turn
+        axis = hand_pose(scene, tilted)[1] @ scene.cup_axis
+        tilts.append(np.degrees(np.arccos(np.clip(axis[2], -1, 1))))
+        values.append(cup.evaluate(np.stack([scene.home, tilted])))
+        # by hand: the squared horizontal part of the axis while it points up, then 1
+        expected = axis[0] ** 2 + axis[1] ** 2 if axis[2] > 0 else 1.0
+        assert values[-1] == pytest.approx(expected, abs=1e-12)
+    tilts, values = np.array(tilts), np.array(values)
+    assert tilts[0] < 2 and tilts[-1] > 150  # from upright to (nearly) upside down
+    rising = tilts <= 90
+    assert np.all(np.diff(values[rising]) > 0)  # monotone in the tilt up to horizontal
+    assert np.all(values[~rising] == 1.0)  # an upside-down cup is not "upright"
+    assert values[np.argmin(np.abs(tilts - 30))] == pytest.approx(
+        np.sin(np.radians(tilts[np.argmin(np.abs(tilts - 30))])) ** 2
+    )
+
+
+def test_cup_gradient_and_hessian_are_continuous_through_the_horizon():
+    # the saturated term is C1 at a horizontal cup: one-sided slopes agree (both zero)
     scene = SCENES["panda"]
-    tilted = scene.home.copy()
-    tilted[5] += 0.5  # joint 6 tilts the hand about a horizontal axis
-    axis = hand_pose(scene, tilted)[1] @ scene.cup_axis
-    tilt = np.arccos(axis[2])
-    value = Feature(scene, "cup").evaluate(np.stack([scene.home, tilted]))
-    assert value == pytest.approx(1 - np.cos(tilt))
-    assert tilt == pytest.approx(0.5, abs=1e-6)
+    cup = FeatureSet(scene, ("cup",))
+    horizontal = scene.home.copy()
+    horizontal[5] += np.pi / 2 - np.arccos(
+        np.clip((hand_pose(scene, scene.home)[1] @ scene.cup_axis)[2], -1, 1)
+    )
+    for _ in range(30):  # Newton on the tilt: put the axis exactly on the horizon
+        waypoints = np.stack([scene.home, horizontal])
+        kin = cup.kinematics(waypoints)
+        az, slope = kin.axis[1, 2], kin.axis_jacobian()[1, 2, 5]
+        horizontal[5] -= az / slope
+    assert abs(hand_pose(scene, horizontal)[1][:, 2] @ scene.cup_axis) < 1e-12
+    step = np.zeros(scene.dof)
+    step[5] = 1e-4
+    below = cup.gradient(np.stack([scene.home, horizontal + step]))[0, 1]
+    above = cup.gradient(np.stack([scene.home, horizontal - step]))[0, 1]
+    assert np.abs(below).max() < 1e-3 and np.abs(above).max() < 1e-3
+
+
+@pytest.mark.parametrize("robot", ["panda", "jaco"])
+def test_table_spheres_cover_the_collision_geometry_and_follow_pinocchio(robot):
+    import mujoco
+
+    from study.robot.scene import _geom_points
+
+    scene = SCENES[robot]
+    spheres = scene.table_spheres
+    model = scene.mj_model
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(11)
+    waypoints = _random_waypoints(scene, rng, 5)
+    kin = hand_kinematics(scene, waypoints)
+    covered_bodies = set(spheres.body)
+    assert {"cup"} <= covered_bodies and len(covered_bodies) >= 5
+    for k, q in enumerate(waypoints):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        for body in covered_bodies:
+            mine = np.array([b == body for b in spheres.body])
+            centers, radii = kin.sphere_position[k, mine], spheres.radius[mine]
+            geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body(body).id]
+            points = np.concatenate([_geom_points(model, data, g) for g in geoms])
+            distance = np.linalg.norm(points[:, None] - centers[None], axis=2) - radii
+            assert distance.min(axis=1).max() < 1e-9, body  # every point inside a sphere
+    # Jacobians and height Hessians of the sphere centres against finite differences
+    step = 1e-6
+    rows, which = np.nonzero(np.ones(kin.sphere_position.shape[:2], dtype=bool))
+    hessian = kin.sphere_height_hessian(rows, which).reshape(*kin.sphere_position.shape[:2],
+                                                             scene.dof, scene.dof)
+    for j in range(scene.dof):
+        plus, minus = waypoints.copy(), waypoints.copy()
+        plus[:, j] += step
+        minus[:, j] -= step
+        kp, km = hand_kinematics(scene, plus), hand_kinematics(scene, minus)
+        np.testing.assert_allclose(
+            kin.sphere_linear[..., j], (kp.sphere_position - km.sphere_position) / (2 * step),
+            atol=1e-8,
+        )
+        np.testing.assert_allclose(
+            hessian[..., j], (kp.sphere_linear[:, :, 2] - km.sphere_linear[:, :, 2]) / (2 * step),
+            atol=1e-7,
+        )
 
 
 @settings(max_examples=25, deadline=None)
@@ -151,7 +231,7 @@ def test_features_are_invariant_to_the_start_waypoint_and_shapes(seed, n):
     np.testing.assert_allclose(hand.evaluate(moved), hand.evaluate(waypoints), atol=1e-12)
     values, gradients = hand.evaluate_with_gradient(waypoints)
     assert values.shape == (3,) and gradients.shape == (3, n, scene.dof)
-    assert values[1] >= 0 and values[1] <= 2 * (n - 1)  # 1 - cos in [0, 2]
+    assert values[1] >= 0 and values[1] <= n - 1  # each term in [0, 1]
 
 
 def test_bad_input_is_named():
@@ -162,3 +242,25 @@ def test_bad_input_is_named():
         FeatureSet(scene, ("cup", "speed"))
     with pytest.raises(ValueError, match="distinct"):
         FeatureSet(scene, ("cup", "cup"))
+
+
+@pytest.mark.parametrize("robot", ["panda", "jaco"])
+def test_batched_kinematics_equal_pinocchio(robot):
+    import pinocchio as pin
+
+    from study.robot.scene import to_pin_q
+
+    scene = SCENES[robot]
+    rng = np.random.default_rng(9)
+    waypoints = _random_waypoints(scene, rng, 6)
+    kin = hand_kinematics(scene, waypoints)
+    data = scene.pin_model.createData()
+    for k, q in enumerate(to_pin_q(scene, waypoints)):
+        jacobian = pin.computeFrameJacobian(
+            scene.pin_model, data, q, scene.hand_frame, pin.LOCAL_WORLD_ALIGNED
+        )
+        placement = data.oMf[scene.hand_frame]
+        np.testing.assert_allclose(kin.position[k], placement.translation, atol=1e-12)
+        np.testing.assert_allclose(kin.axis[k], placement.rotation @ scene.cup_axis, atol=1e-12)
+        np.testing.assert_allclose(kin.linear[k], jacobian[:3], atol=1e-12)
+        np.testing.assert_allclose(kin.angular[k], jacobian[3:], atol=1e-12)

@@ -88,3 +88,43 @@ def test_estimate_wrench_inverts_jacobian_transpose():
     wrench = rng.standard_normal(6)
     np.testing.assert_allclose(estimate_wrench(jacobian, jacobian.T @ wrench, damping=1e-6),
                                wrench, atol=1e-8)
+
+
+def test_frame_kinematics_reuses_the_update_pass(scene):
+    model = scene.pin_model
+    observer = MomentumObserver(model)
+    rng = np.random.default_rng(5)
+    q = np.array(scene.home)
+    observer.reset(q, np.zeros(7))
+    with pytest.raises(RuntimeError, match="update"):
+        observer.frame_kinematics(scene.hand_frame)
+    data = model.createData()
+    for _ in range(3):
+        q = np.array(scene.home) + 0.3 * rng.standard_normal(7)
+        observer.update(q, rng.standard_normal(7), rng.standard_normal(7), 1e-3)
+        jacobian, placement = observer.frame_kinematics(scene.hand_frame)
+        truth = pin.computeFrameJacobian(model, data, q, scene.hand_frame,
+                                         pin.LOCAL_WORLD_ALIGNED)
+        pin.updateFramePlacement(model, data, scene.hand_frame)
+        np.testing.assert_allclose(jacobian, truth, atol=1e-12)
+        np.testing.assert_allclose(placement.homogeneous,
+                                   data.oMf[scene.hand_frame].homogeneous, atol=1e-12)
+
+
+def test_estimate_wrench_rejects_a_jacobian_without_rank():
+    with pytest.raises(ValueError, match="rank"):
+        estimate_wrench(np.zeros((6, 7)), np.ones(7), damping=0.0)
+
+
+def test_estimate_wrench_matches_the_normal_equations_near_a_singularity():
+    rng = np.random.default_rng(11)
+    jacobian = rng.standard_normal((6, 7))
+    jacobian[5] = jacobian[4] * (1 + 1e-9)  # two almost equal rows: nearly rank 5
+    tau = rng.standard_normal(7)
+    damping = 1e-2
+    expected = np.linalg.solve(jacobian @ jacobian.T + damping**2 * np.eye(6), jacobian @ tau)
+    np.testing.assert_allclose(estimate_wrench(jacobian, tau, damping=damping), expected,
+                               rtol=1e-8, atol=1e-10)
+    # integer input is converted, not rejected
+    np.testing.assert_allclose(estimate_wrench(np.eye(6, 7, dtype=int), np.arange(7)),
+                               np.arange(6) / (1 + 1e-6), rtol=1e-12)

@@ -82,10 +82,11 @@ def test_planner_hessian_matches_finite_differences(task):
     planner = _planner(task, n=5)
     rng = np.random.default_rng(4)
     waypoints = planner.plan(np.array([0.3, 0.8])).trajectory.waypoints.copy()
-    waypoints[1:] += rng.normal(0, 0.05, waypoints[1:].shape)  # off the optimum
+    rows = np.arange(1, 5 if planner.goal_position is not None else 4)
+    # off the optimum; a joint goal stays where it is (midpoint terms couple it to row 3)
+    waypoints[rows] += rng.normal(0, 0.05, waypoints[rows].shape)
     theta = np.array([0.3, 0.8])
     hessian = planner.hessian(waypoints, theta)
-    rows = np.arange(1, 5 if planner.goal_position is not None else 4)
     heights = hand_kinematics(PANDA, waypoints, jacobians=False).position[rows, 2]
     assert np.any(heights < planner.options.clearance)  # the table hinge is part of the test
     step = 1e-6
@@ -194,3 +195,53 @@ def test_bad_input_is_rejected_with_a_clear_message():
         ArmPlanner(PANDA, start=spec.start, goal_q=spec.goal_q, feature_names=("efficiency",))
     with pytest.raises(ValueError, match="method"):
         PlannerOptions(method="sqp")
+
+
+STUDY_GRID = [(c, t) for c in (-1.0, -0.5, 0.0, 0.5, 1.0) for t in (-1.0, -0.5, 0.0, 0.5, 1.0)]
+# bodies whose origins must stay above the table (the wrist hit it before the fix)
+ORIGINS = {
+    "panda": ("panda_link5", "panda_link6", "panda_link7", "panda_hand", "cup"),
+    "jaco": ("j2s6s200_link_4", "j2s6s200_link_5", "j2s6s200_link_6", "cup"),
+}
+
+
+@pytest.mark.parametrize("robot", ["panda", "jaco"])
+def test_no_weight_on_the_study_grid_plans_through_the_table(robot):
+    import mujoco
+    import pinocchio as pin
+
+    from study.robot.scene import to_pin_q
+
+    scene = PANDA if robot == "panda" else load_scene(robot)
+    model, data = scene.mj_model, mujoco.MjData(scene.mj_model)
+    table = model.geom("table").id
+    pin_data = scene.pin_model.createData()
+    frames = [scene.pin_model.getFrameId(name) for name in ORIGINS[robot]]
+    spheres = scene.table_spheres
+    lowest_origin, lowest_sphere = np.inf, np.inf
+    for name, spec in default_tasks(robot).items():
+        planner = spec.planner(scene)
+        previous = None
+        for theta in STUDY_GRID:
+            plan = planner.plan(np.array(theta), warm_start=previous)
+            assert plan.converged, (name, theta)
+            previous = plan.trajectory
+            kin = hand_kinematics(scene, plan.trajectory.waypoints, jacobians=False)
+            gaps = kin.sphere_position[:, :, 2] - spheres.radius - scene.table_height
+            lowest_sphere = min(lowest_sphere, gaps.min())
+            for q in plan.trajectory.waypoints:
+                pin.framesForwardKinematics(scene.pin_model, pin_data, to_pin_q(scene, q))
+                heights = [pin_data.oMf[f].translation[2] for f in frames]
+                lowest_origin = min(lowest_origin, min(heights) - scene.table_height)
+            # the plan's path (linear interpolation, Trajectory.at) every 0.1 s in MuJoCo
+            for t in np.arange(0.0, plan.trajectory.duration + 1e-9, 0.1):
+                data.qpos[:] = plan.trajectory.at(t)
+                mujoco.mj_kinematics(model, data)
+                mujoco.mj_collision(model, data)
+                touching = [
+                    model.body(model.geom_bodyid[c.geom[0] + c.geom[1] - table]).name
+                    for c in data.contact[: data.ncon] if table in c.geom
+                ]  # fmt: skip
+                assert not touching, (name, theta, t, touching)
+    assert lowest_sphere > 0.0  # every collision sphere clear of the table top
+    assert lowest_origin > 0.03

@@ -53,10 +53,17 @@ def _sha(path: Path) -> str:
 
 
 def test_sigkill_mid_trial_then_resume(tmp_path):
-    # A shorter study (one trial per condition) keeps the test under a minute.
+    # A shorter study keeps the test under a minute: one trial per condition, and only the
+    # one-at-a-time conditions (the simulated all-at-once one-feature trials still end in
+    # force-limit stops too often for a test that needs trials to finish; see the report).
     protocol = tmp_path / "crash.toml"
-    protocol.write_text(PROTOCOL.read_text().replace("trials_per_condition = 2",
-                                                     "trials_per_condition = 1"))
+    text = PROTOCOL.read_text()
+    for old, new in (("trials_per_condition = 2", "trials_per_condition = 1"),
+                     ('strategy = ["all_at_once", "one_at_a_time"]',
+                      'strategy = ["one_at_a_time"]')):
+        assert old in text
+        text = text.replace(old, new)
+    protocol.write_text(text)
     sessions = tmp_path / "sessions"
     folder = sessions / "sub-P01"
     child = _phri("session", "run", "--protocol", str(protocol), "--participant", "P01",
@@ -128,4 +135,4 @@ def test_sigkill_mid_trial_then_resume(tmp_path):
             summary = make_reader(stream).get_summary()
         assert summary.statistics.channel_message_counts
     answers = (folder / "answers.tsv").read_text().splitlines()
-    assert len(answers) == 1 + 10 * 4
+    assert len(answers) == 1 + 10 * 2

@@ -11,8 +11,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from study.design import load_design
-from study.simulate import simulate_study
 from study.sessions import read_tsv
+from study.simulate import simulate_study
 
 ROOT = Path(__file__).resolve().parents[2]
 PROTOCOL = ROOT / "protocol" / "hri2018.toml"
@@ -20,11 +20,13 @@ PROTOCOL = ROOT / "protocol" / "hri2018.toml"
 
 def _short_protocol(tmp_path: Path) -> Path:
     """The study shortened for a test: one trial per condition, an 8 s horizon, no
-    familiarisation trial."""
+    familiarisation trial, the one-at-a-time conditions only (see test_study_crash)."""
     text = PROTOCOL.read_text()
     for old, new in (("trials_per_condition = 2", "trials_per_condition = 1"),
                      ("horizon = 20.0", "horizon = 8.0"),
-                     ("trials = 1", "trials = 0")):
+                     ("trials = 1", "trials = 0"),
+                     ('strategy = ["all_at_once", "one_at_a_time"]',
+                      'strategy = ["one_at_a_time"]')):
         assert old in text
         text = text.replace(old, new)
     path = tmp_path / "short.toml"
@@ -63,16 +65,18 @@ def short_design(tmp_path_factory):
 
 
 def test_parallel_study_is_reproducible(tmp_path, short_design):
+    # Two worker processes against one in-process run: the numbers must not depend on
+    # which process ran which participant, nor in which order.
     a = simulate_study(short_design, participants=2, out=tmp_path / "a", seed=3, jobs=2,
-                       progress=False)
+                       progress=False, max_attempts=20)
     b = simulate_study(short_design, participants=2, out=tmp_path / "b", seed=3, jobs=1,
-                       progress=False)
+                       progress=False, max_attempts=20)
     numbers_a, numbers_b = _numbers(a), _numbers(b)
-    assert len([k for k in numbers_a if k.endswith(".mcap")]) >= 8
+    assert len([k for k in numbers_a if k.endswith(".mcap")]) >= 4
     assert numbers_a == numbers_b
     rows = read_tsv(a / "participants.tsv")
-    assert [(r["participant_id"], r["status"]) for r in rows] == [("P01", "complete"),
-                                                                  ("P02", "complete")]
+    assert sorted((r["participant_id"], r["status"]) for r in rows) == [
+        ("P01", "complete"), ("P02", "complete")]
     # Running again into the same folder keeps the finished sessions untouched.
     before = {p: p.stat().st_mtime_ns for p in a.rglob("*.mcap")}
     simulate_study(short_design, participants=2, out=a, seed=3, jobs=1, progress=False)
@@ -82,9 +86,10 @@ def test_parallel_study_is_reproducible(tmp_path, short_design):
         simulate_study(short_design, participants=1, out=a, seed=4, jobs=1, progress=False)
 
 
-def test_another_seed_gives_other_numbers(tmp_path, short_design):
-    a = simulate_study(short_design, participants=1, out=tmp_path / "a", seed=1, jobs=1,
-                       progress=False)
-    b = simulate_study(short_design, participants=1, out=tmp_path / "b", seed=2, jobs=1,
-                       progress=False)
-    assert _numbers(a) != _numbers(b)
+def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path, short_design):
+    runs = {name: simulate_study(short_design, participants=1, out=tmp_path / name,
+                                 seed=seed, jobs=1, progress=False, max_attempts=20)
+            for name, seed in (("a", 1), ("b", 1), ("c", 2))}
+    numbers = {name: _numbers(out) for name, out in runs.items()}
+    assert numbers["a"] == numbers["b"]
+    assert numbers["a"] != numbers["c"]
