@@ -19,7 +19,7 @@ from rich.table import Table
 from study.robot.calibration import calibrate_ranges, product_grid
 from study.robot.planner import ArmPlanner, PlannerOptions
 from study.robot.scene import load_scene
-from study.robot.tasks import default_tasks
+from study.robot.tasks import default_tasks, efficiency_weight
 
 
 def correction_sequence(rng: np.random.Generator, theta_star: np.ndarray, n: int) -> list:
@@ -50,6 +50,11 @@ def main() -> None:
     task = default_tasks(args.robot)["two_feature"]
     rng = np.random.default_rng(0)
     thetas = correction_sequence(rng, task.theta_star, args.corrections)
+    spheres = scene.table_spheres
+    console.print(
+        f"{len(spheres.radius)} collision spheres kept above the table at every waypoint and "
+        f"midpoint, on {len(set(spheres.body))} bodies: {', '.join(dict.fromkeys(spheres.body))}"
+    )
     console.print(
         f"{args.robot} ({scene.dof}-DoF), task two_feature (hand-position goal), "
         f"{args.corrections} corrections, OPENBLAS_NUM_THREADS="
@@ -68,12 +73,14 @@ def main() -> None:
             planner = ArmPlanner(
                 scene, start=task.start, goal_position=task.goal_position,
                 feature_names=task.feature_names, n_waypoints=n,
+                efficiency_weight=efficiency_weight(n),
                 options=PlannerOptions(method=method, max_iterations=2000 if method ==
                                        "lbfgsb" else 200),
             )  # fmt: skip
             resolver = ArmPlanner(
                 scene, start=task.start, goal_position=task.goal_position,
                 feature_names=task.feature_names, n_waypoints=n,
+                efficiency_weight=efficiency_weight(n),
                 options=PlannerOptions(keep_hessian=False),
             )  # fmt: skip
             plan, cold = timed(planner.plan, task.theta0)

@@ -63,6 +63,10 @@ class Feature:
     name: str
     learned: bool
     weight: float | None  # the fixed weight; None when learned
+    # True: the weight is per segment of the trajectory, the planner uses weight * (N - 1)
+    # (efficiency sum ||q_k - q_k-1||^2 then approximates T * integral ||dq/dt||^2 dt,
+    # independent of the number of waypoints N; study.robot.tasks.efficiency_weight)
+    scale_with_waypoints: bool = False
 
 
 @dataclass(frozen=True)
@@ -193,7 +197,11 @@ class StudyDesign:
 
     @property
     def fixed_weights(self) -> dict[str, float]:
-        return {f.name: float(f.weight) for f in self.features if not f.learned}
+        """Fixed weights as the planner uses them (scaled by N - 1 where the protocol says
+        so)."""
+        segments = self.planner.waypoints - 1
+        return {f.name: float(f.weight) * (segments if f.scale_with_waypoints else 1)
+                for f in self.features if not f.learned}
 
     @property
     def all_conditions(self) -> tuple[Condition, ...]:
@@ -504,10 +512,14 @@ def _parse_features(top: _Table, source: str) -> tuple[Feature, ...]:
             weight = None
         else:
             weight = table.number("weight")
+        scale = table.boolean("scale_with_waypoints", False)
+        if scale and learned:
+            raise table.fail("scale_with_waypoints", scale, "only for fixed weights")
         table.finish()
         if any(f.name == name for f in features):
             raise table.fail("name", name, "feature listed twice")
-        features.append(Feature(name=name, learned=learned, weight=weight))
+        features.append(Feature(name=name, learned=learned, weight=weight,
+                                scale_with_waypoints=scale))
     if not any(f.learned for f in features):
         raise _error(source, "features", [f.name for f in features],
                      "at least one feature must have learned = true")

@@ -103,7 +103,8 @@ def _task_spec(design: StudyDesign, task: TaskDesign):
                     feature_names=design.learned_features, theta0=task.theta0,
                     theta_star=task.theta_star, start=task.start, goal_q=task.goal,
                     goal_position=task.goal_position, n_waypoints=design.planner.waypoints,
-                    horizon=design.planner.horizon, description=task.description)
+                    horizon=design.planner.horizon, description=task.description,
+                    efficiency_weight=design.fixed_weights.get("efficiency", 1.0))
 
 
 class PacedArm:

@@ -71,11 +71,17 @@ def _respondent(args: argparse.Namespace, design, session):
     return TerminalRespondent()
 
 
-def _run(args: argparse.Namespace, design, store: SessionStore, session) -> int:
-    from study.console import ExperimenterConsole
+def _backends(args: argparse.Namespace, design):
     from study.simulate import make_backends
 
-    backends = make_backends(design, arm=args.arm, human=args.human, pace=args.pace)
+    if args.max_attempts < 1:
+        raise UsageError(f"--max-attempts must be at least 1, got {args.max_attempts}")
+    return make_backends(design, arm=args.arm, human=args.human, pace=args.pace)
+
+
+def _run(args: argparse.Namespace, design, store: SessionStore, session, backends) -> int:
+    from study.console import ExperimenterConsole
+
     # The live view needs a terminal; otherwise (or with --no-console) one line per trial.
     console = ExperimenterConsole(live=False if args.no_console else None,
                                   confirm_instructions=not args.human.startswith("simulated"))
@@ -98,9 +104,10 @@ def _run(args: argparse.Namespace, design, store: SessionStore, session) -> int:
 
 def run_new(args: argparse.Namespace) -> int:
     design = load_design(args.protocol)
+    backends = _backends(args, design)  # bad --arm / --human: refused before anything is made
     store = SessionStore(Path(args.sessions))
     session = store.create(args.participant, design=design, participant_index=args.index)
-    return _run(args, design, store, session)
+    return _run(args, design, store, session, backends)
 
 
 def run_resume(args: argparse.Namespace) -> int:
@@ -113,5 +120,5 @@ def run_resume(args: argparse.Namespace) -> int:
     if session.complete:
         print(f"participant {args.participant}: session already complete")
         return 0
-    return _run(args, design, store, session)
+    return _run(args, design, store, session, _backends(args, design))
 

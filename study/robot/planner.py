@@ -192,14 +192,14 @@ class ArmPlanner:
         for iteration in range(options.max_iterations):
             waypoints = self._waypoints(x)
             kin = self._kinematics(waypoints)
-            value, full_gradient, _ = self._cost(waypoints, theta, kin, order=1)
-            gradient = full_gradient[self._rows].ravel()
+            # one pass for value, gradient and Hessian: most iterates need the Hessian, and
+            # the optimum keeps it for feature_jacobian (Eq. 8 then costs one solve)
+            second_order = self._hessian(x, theta, kin)
+            hessian, gradient, _, value = second_order
             if self._projected_gradient_norm(x, gradient) <= options.gradient_tolerance:
-                # kept for feature_jacobian (Eq. 8 at this optimum then costs one solve)
-                second_order = self._hessian(x, theta, kin) if options.keep_hessian else None
-                self._optimum_cache = (x.copy(), theta.copy(), kin, second_order)
+                kept = second_order if options.keep_hessian else None
+                self._optimum_cache = (x.copy(), theta.copy(), kin, kept)
                 return x, iteration, trace, (value, gradient, kin)
-            hessian = self._hessian(x, theta, kin)[0]
             # epsilon-active set (Bertsekas): variables within eps of a bound that the
             # gradient pushes into it take a scaled gradient step (the projection puts them
             # on the bound); the others a Newton step. Without the eps a variable next to

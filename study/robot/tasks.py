@@ -4,20 +4,22 @@ The paper's familiarisation task, Task 1 (one feature wrong) and Task 2 (two fea
 re-posed for the Panda and the JACO2 of ``scene`` (the JACO2 7-DoF angles of the study do not
 fit them). Engineer-facing defaults; the protocol TOML copies them.
 
-Every task carries the cup to a place on the table (hand 0.13 m above it, so the cup's
-bottom is 4 cm above the table top; the planner's clearance is 0.12 m). Hand positions in
-metres, world frame; the participant stands at (0.65, -0.75).
+Every planner weights efficiency by N - 1 (``efficiency_weight``: the study's weight 1 was
+for its few waypoints). Every task carries the cup to a place on the table (hand 0.13 m
+above it, so the cup's bottom is 4 cm above the table top; the planner's clearance is
+0.12 m). Hand positions in metres, world frame; the participant stands at (0.65, -0.75).
 - familiarisation: from a "shelf" pose (hand at (0.25, -0.5, 0.55); JACO (0.22, -0.45, 0.5))
   to a place at (0.5, 0.3, 0.13). Panda: the goal is an upright inverse-kinematics solution
   on another wrist branch, so the default (theta0) trajectory swings the cup to about 31
-  degrees tilt mid-task while theta* = (cup 1, table 0) keeps it within 2 degrees ("the
+  degrees tilt mid-task while theta* = (cup 1, table 0) keeps it within 9 degrees ("the
   robot did not initially care about tilting the cup mid-task", paper 4.6). JACO: its six
   joints leave no such branch, so its familiarisation starts with the cup tilted instead.
 - one_feature (Task 1): from a hand-over pose near the participant (hand at
   (0.42, -0.45, 0.45); JACO (0.40, -0.46, 0.38): its reach with an upright cup is shorter;
   within 0.4 m of the person, cup upright) to a joint goal with the hand at
   (0.45, 0.42, 0.13). theta0 = (0, 0) plans the straight joint-space line, visibly too high
-  (mean hand height about 0.27 m); theta* = (cup 0, table 1) drops to the clearance at once.
+  (mean hand height about 0.27 m); theta* = (cup 0, table 1) drops towards the clearance
+  (mean 0.15 m).
 - two_feature (Task 2): the same hand-over pose with the cup tilted by about 34 degrees
   (Panda joint 6, JACO joint 5 turned by 0.6 rad: the analogue of the study's joint 7 at
   200 degrees) and a hand-position goal at the same place; theta* = (cup 1, table 1).
@@ -43,7 +45,8 @@ class TaskSpec:
 
     feature_names: learned features, the order of theta0 / theta_star (F,); start: (dof,)
     joint angles; exactly one of goal_q (dof,) joint goal or goal_position (3,) hand-position
-    goal (m, world frame); n_waypoints: N of the planner; horizon: T in seconds.
+    goal (m, world frame); n_waypoints: N of the planner; horizon: T in seconds;
+    efficiency_weight: the fixed weight of efficiency, default N - 1 (``efficiency_weight``).
     """
 
     name: str
@@ -57,6 +60,7 @@ class TaskSpec:
     n_waypoints: int = N_WAYPOINTS
     horizon: float = STUDY_HORIZON
     description: str = field(default="", compare=False)
+    efficiency_weight: float | None = None
 
     def __post_init__(self) -> None:
         names = tuple(self.feature_names)
@@ -83,6 +87,8 @@ class TaskSpec:
             raise ValueError(f"task {self.name!r}: goal_q and start differ in length")
         if self.n_waypoints < 3 or not self.horizon > 0:
             raise ValueError(f"task {self.name!r}: needs n_waypoints >= 3 and horizon > 0")
+        if self.efficiency_weight is not None and not self.efficiency_weight > 0:
+            raise ValueError(f"task {self.name!r}: efficiency_weight must be positive")
 
     def planner(
         self, scene: Scene | None = None, *, options: PlannerOptions | None = None
@@ -99,8 +105,24 @@ class TaskSpec:
             feature_names=self.feature_names,
             n_waypoints=self.n_waypoints,
             horizon=self.horizon,
+            efficiency_weight=efficiency_weight(self.n_waypoints)
+            if self.efficiency_weight is None else self.efficiency_weight,
             options=options,
-        )
+        )  # fmt: skip
+
+
+def efficiency_weight(n_waypoints: int) -> float:
+    """The fixed efficiency weight for N waypoints: N - 1.
+
+    Efficiency sum_k ||q_k - q_{k-1}||^2 of a given path shrinks as 1 / (N - 1) when it is
+    cut into more waypoints, while the learned features are sums over N - 1 waypoints and
+    grow with N. The study's weight 1 belonged to its few waypoints; at N = 20 with weight 1
+    a cup weight of -0.05 tipped the planned cup from 31 to 83 degrees, so single learning
+    updates swung the arm by tens of centimetres and the cup hit the table while the
+    participant pushed. Weighted by N - 1, efficiency is T * integral ||dq/dt||^2 dt
+    (T the horizon; the waypoints are T / (N - 1) apart), independent of N for a path.
+    """
+    return float(n_waypoints - 1)
 
 
 def solve_ik(

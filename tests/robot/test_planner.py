@@ -210,6 +210,7 @@ def test_no_weight_on_the_study_grid_plans_through_the_table(robot):
     import mujoco
     import pinocchio as pin
 
+    from study.robot.control import TrackingReference
     from study.robot.scene import to_pin_q
 
     scene = PANDA if robot == "panda" else load_scene(robot)
@@ -233,15 +234,18 @@ def test_no_weight_on_the_study_grid_plans_through_the_table(robot):
                 pin.framesForwardKinematics(scene.pin_model, pin_data, to_pin_q(scene, q))
                 heights = [pin_data.oMf[f].translation[2] for f in frames]
                 lowest_origin = min(lowest_origin, min(heights) - scene.table_height)
-            # the plan's path (linear interpolation, Trajectory.at) every 0.1 s in MuJoCo
+            # the executed path every 0.1 s, collided in MuJoCo: the plan interpolated
+            # linearly (Trajectory.at) and the controller's set-points (a cubic spline)
+            reference = TrackingReference(plan.trajectory)
             for t in np.arange(0.0, plan.trajectory.duration + 1e-9, 0.1):
-                data.qpos[:] = plan.trajectory.at(t)
-                mujoco.mj_kinematics(model, data)
-                mujoco.mj_collision(model, data)
-                touching = [
-                    model.body(model.geom_bodyid[c.geom[0] + c.geom[1] - table]).name
-                    for c in data.contact[: data.ncon] if table in c.geom
-                ]  # fmt: skip
-                assert not touching, (name, theta, t, touching)
+                for q in (plan.trajectory.at(t), reference.at(t)[0]):
+                    data.qpos[:] = q
+                    mujoco.mj_kinematics(model, data)
+                    mujoco.mj_collision(model, data)
+                    touching = [
+                        model.body(model.geom_bodyid[c.geom[0] + c.geom[1] - table]).name
+                        for c in data.contact[: data.ncon] if table in c.geom
+                    ]  # fmt: skip
+                    assert not touching, (name, theta, t, touching)
     assert lowest_sphere > 0.0  # every collision sphere clear of the table top
     assert lowest_origin > 0.03

@@ -51,3 +51,12 @@ def test_session_run_refuses_an_existing_participant(tmp_path, capsys):
 def test_session_resume_unknown_participant(tmp_path, capsys):
     assert main(["session", "resume", "P07", "--sessions", str(tmp_path)]) == 2
     assert "no session for participant P07" in capsys.readouterr().err
+
+
+def test_bad_backend_is_refused_before_the_participant_is_registered(tmp_path, capsys):
+    code = main(["session", "run", "--protocol", str(PROTOCOL), "--participant", "P01",
+                 "--sessions", str(tmp_path), "--human", "someone"])
+    assert code == 2
+    assert "--human 'someone'" in capsys.readouterr().err
+    assert not (tmp_path / "sub-P01").exists()
+    assert SessionStore(tmp_path).participants() == []

@@ -53,14 +53,11 @@ def _sha(path: Path) -> str:
 
 
 def test_sigkill_mid_trial_then_resume(tmp_path):
-    # A shorter study keeps the test under a minute: one trial per condition, and only the
-    # one-at-a-time conditions (the simulated all-at-once one-feature trials still end in
-    # force-limit stops too often for a test that needs trials to finish; see the report).
+    # A shorter study keeps the test short: one trial per condition, 10 s trials.
     protocol = tmp_path / "crash.toml"
     text = PROTOCOL.read_text()
     for old, new in (("trials_per_condition = 2", "trials_per_condition = 1"),
-                     ('strategy = ["all_at_once", "one_at_a_time"]',
-                      'strategy = ["one_at_a_time"]')):
+                     ("horizon = 20.0", "horizon = 10.0")):
         assert old in text
         text = text.replace(old, new)
     protocol.write_text(text)
@@ -69,26 +66,23 @@ def test_sigkill_mid_trial_then_resume(tmp_path):
     child = _phri("session", "run", "--protocol", str(protocol), "--participant", "P01",
                   "--sessions", str(sessions), "--no-console", "--pace", "4",
                   "--max-attempts", "20")
-    victim = None
+    seen, flushed = None, {}
     try:
-        # Kill once an experimental trial's attempt has been running for 1.2 s of wall time
-        # (a finished trial takes about 5.5 s at pace 4; safety-stopped attempts are shorter
-        # and are simply waited out).
+        # Kill once an experimental trial's attempt is running and its file already holds
+        # more than half a second of samples (read while it is being written).
         deadline = time.monotonic() + 90
-        seen, since = None, 0.0
         while time.monotonic() < deadline and child.poll() is None:
             manifest = _manifest(folder) or {}
             running = [(t["index"], t["attempts"][-1]["file"]) for t in
                        manifest.get("trials", []) if t["index"] >= 1
                        and t["status"] == "running"]
-            if not running:
-                seen = None
-            elif running[0] != seen:
-                seen, since = running[0], time.monotonic()
-            elif time.monotonic() - since > 1.2:
-                child.send_signal(signal.SIGKILL)
-                break
-            time.sleep(0.05)
+            if running and (folder / running[0][1]).exists():
+                counts = _salvage(folder / running[0][1])
+                if counts.get("/joint_states", 0) >= 50:
+                    seen, flushed = running[0], counts
+                    child.send_signal(signal.SIGKILL)
+                    break
+            time.sleep(0.1)
         child.wait(timeout=10)
     finally:
         if child.poll() is None:
@@ -104,7 +98,8 @@ def test_sigkill_mid_trial_then_resume(tmp_path):
     torn = folder / victim["attempts"][-1]["file"]
     assert torn.exists() and not has_footer(torn)
     salvaged = _salvage(torn)
-    assert salvaged.get("/joint_states", 0) >= 50  # > 0.5 s of 100 Hz samples were synced
+    # Everything that was readable before the kill is still there (and possibly more).
+    assert all(salvaged.get(topic, 0) >= n for topic, n in flushed.items())
     assert salvaged.get("/events", 0) >= 1  # the start event (synced at once)
 
     resume = _phri("session", "resume", "P01", "--sessions", str(sessions), "--no-console",
@@ -135,4 +130,4 @@ def test_sigkill_mid_trial_then_resume(tmp_path):
             summary = make_reader(stream).get_summary()
         assert summary.statistics.channel_message_counts
     answers = (folder / "answers.tsv").read_text().splitlines()
-    assert len(answers) == 1 + 10 * 2
+    assert len(answers) == 1 + 10 * 4

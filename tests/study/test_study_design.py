@@ -24,7 +24,8 @@ def test_hri2018_protocol_is_the_papers_design(design):
         Condition("one_at_a_time", "one_feature"), Condition("one_at_a_time", "two_feature"))
     assert design.trials_per_condition == 2
     assert design.learned_features == ("cup", "table")
-    assert design.fixed_weights == {"efficiency": 1.0}
+    # 1 per segment of the 20-waypoint plans (study.robot.tasks.efficiency_weight)
+    assert design.fixed_weights == {"efficiency": 19.0}
     np.testing.assert_array_equal(design.learner.alpha, [2.0, 2.0])
     assert design.learner.clip == (-1.0, 1.0)
     np.testing.assert_array_equal(design.tasks["one_feature"].theta_star, [0.0, 1.0])
@@ -148,6 +149,8 @@ def test_protocol_tasks_are_the_arm_defaults(design):
     for name, spec in defaults.items():
         task = design.tasks[name]
         assert spec.feature_names == design.learned_features
+        assert spec.n_waypoints == design.planner.waypoints
+        assert spec.planner().efficiency_weight == design.fixed_weights["efficiency"]
         np.testing.assert_allclose(task.theta0, spec.theta0)
         np.testing.assert_allclose(task.theta_star, spec.theta_star)
         np.testing.assert_allclose(task.start, spec.start, atol=1e-12)

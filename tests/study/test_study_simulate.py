@@ -20,13 +20,11 @@ PROTOCOL = ROOT / "protocol" / "hri2018.toml"
 
 def _short_protocol(tmp_path: Path) -> Path:
     """The study shortened for a test: one trial per condition, an 8 s horizon, no
-    familiarisation trial, the one-at-a-time conditions only (see test_study_crash)."""
+    familiarisation trial."""
     text = PROTOCOL.read_text()
     for old, new in (("trials_per_condition = 2", "trials_per_condition = 1"),
                      ("horizon = 20.0", "horizon = 8.0"),
-                     ("trials = 1", "trials = 0"),
-                     ('strategy = ["all_at_once", "one_at_a_time"]',
-                      'strategy = ["one_at_a_time"]')):
+                     ("trials = 1", "trials = 0")):
         assert old in text
         text = text.replace(old, new)
     path = tmp_path / "short.toml"
@@ -72,7 +70,7 @@ def test_parallel_study_is_reproducible(tmp_path, short_design):
     b = simulate_study(short_design, participants=2, out=tmp_path / "b", seed=3, jobs=1,
                        progress=False, max_attempts=20)
     numbers_a, numbers_b = _numbers(a), _numbers(b)
-    assert len([k for k in numbers_a if k.endswith(".mcap")]) >= 4
+    assert len([k for k in numbers_a if k.endswith(".mcap")]) >= 8
     assert numbers_a == numbers_b
     rows = read_tsv(a / "participants.tsv")
     assert sorted((r["participant_id"], r["status"]) for r in rows) == [
