@@ -451,14 +451,6 @@ class SimulatedTrial:
 
 
 STUDY_CALIBRATION_GRID = (-1.0, -0.5, 0.0, 0.5, 1.0)
-# The grid our learners' ranges come from by default. With the arm's cup feature
-# (1 - cos tilt, features.py) a negative cup weight makes the planner turn the cup upside
-# down, so over the study's symmetric grid the cup's range (about 37 on the Panda: 19
-# waypoints x 2) measures upside-down plans and a normalised cup change never beats the
-# table's; one-at-a-time then cannot learn the cup at all. The weights these tasks move
-# between (theta0 = 0 to theta* = 1) span [0, 1], so that is the range of theta values
-# (paper footnote 2) we calibrate over.
-LEARNING_CALIBRATION_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
 _RANGES_CACHE: dict[tuple[str, str, tuple[float, ...]], np.ndarray] = {}
 
 
@@ -482,7 +474,7 @@ def build_simulated_trial(robot: str, task_name: str, strategy: str, human_kind:
                           thresholds: np.ndarray | None = None, step_size: float = 2.0,
                           force_limit: float = 60.0, update_rate: float = 10.0,
                           recording_rate: float = 100.0,
-                          calibration_grid: tuple[float, ...] = LEARNING_CALIBRATION_GRID,
+                          calibration_grid: tuple[float, ...] = STUDY_CALIBRATION_GRID,
                           concurrent_learning: bool = False) -> SimulatedTrial:
     """A MuJoCo trial of ``task_name`` (``default_tasks(robot)``) with a simulated person.
 
@@ -492,7 +484,7 @@ def build_simulated_trial(robot: str, task_name: str, strategy: str, human_kind:
     (``numpy.random.SeedSequence([seed])``). admittance_gain: mu; default the study's 0.01
     rescaled by ``scaled_admittance_gain`` with the ranges over the study's grid;
     calibration_grid: weight values whose product grid gives the one-at-a-time ranges
-    (default ``LEARNING_CALIBRATION_GRID``, see there); thresholds: (dof,) N m, default the
+    (default the study's {-1, -.5, 0, .5, 1}); thresholds: (dof,) N m, default the
     study's.
     """
     from study.arms.mujoco_arm import MuJoCoArm, default_limits
