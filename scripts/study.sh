@@ -3,7 +3,8 @@
 #   1. set up .venv with phri-study,
 #   2. run the HRI 2018 study with 12 simulated participants on the MuJoCo Panda
 #      (recorded to sessions/sim-seed0, one MCAP per trial),
-#   3. analyse it and write the report to reports/sim-seed0/index.html.
+#   3. analyse it (measures, ANOVA, Tukey HSD, Cronbach's alpha, figures) and write the
+#      report to reports/sim-seed0/index.html.
 # Recorded data is never overwritten: if sessions/sim-seed0 already holds a finished study,
 # it is analysed again as it is. Pass another seed as the first argument for a new study.
 set -euo pipefail
@@ -19,5 +20,4 @@ else
   .venv/bin/phri simulate --protocol protocol/hri2018.toml --participants 12 \
     --out "$sessions" --seed "$seed" --jobs 2
 fi
-.venv/bin/phri analyze "$sessions" --out "$report/tables"
 .venv/bin/phri report "$sessions" --out "$report"

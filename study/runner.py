@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 
 from study.design import Condition, StudyDesign, TaskDesign
+from study.memory_sink import TeeSink
 from study.questionnaire.administer import Respondent, experience_from_summaries
 from study.recorder import TrialInfo, has_footer, mark_incomplete, recover_copy
-from study.robot.types import Trajectory, WeightUpdate
+from study.robot.types import WeightUpdate
 from study.schedule import TrialSlot, trial_plan
 from study.sessions import Session, SessionStore
 from study.sink import TrialSink
@@ -97,48 +98,6 @@ class SessionBackends:
     make_recorder: RecorderFactory
     joint_names: tuple[str, ...]
     sample_period: float
-
-
-# ----------------------------------------------------------------- sinks
-class TeeSink:
-    """Forwards every ``TrialSink`` call to several sinks in order."""
-
-    def __init__(self, *sinks: Any) -> None:
-        self.sinks = sinks
-
-    def joint_state(self, t, q, dq, tau) -> None:
-        for s in self.sinks:
-            s.joint_state(t, q, dq, tau)
-
-    def interaction(self, t, wrench, tau_ext, tau_thresholded) -> None:
-        for s in self.sinks:
-            s.interaction(t, wrench, tau_ext, tau_thresholded)
-
-    def theta(self, t, theta) -> None:
-        for s in self.sinks:
-            s.theta(t, theta)
-
-    def plan(self, t: float, trajectory: Trajectory, theta: np.ndarray) -> None:
-        for s in self.sinks:
-            s.plan(t, trajectory, theta)
-
-    def correction(self, t, index, delta_q, corrected) -> None:
-        for s in self.sinks:
-            s.correction(t, index, delta_q, corrected)
-
-    def update(self, t: float, update: WeightUpdate) -> None:
-        for s in self.sinks:
-            s.update(t, update)
-
-    def event(self, t: float, kind: str, detail: str = "") -> None:
-        for s in self.sinks:
-            s.event(t, kind, detail)
-
-    def trial_end(self, t: float, *, status: str, phi_executed, phi_final_plan,
-                  phi_ideal) -> None:
-        for s in self.sinks:
-            s.trial_end(t, status=status, phi_executed=phi_executed,
-                        phi_final_plan=phi_final_plan, phi_ideal=phi_ideal)
 
 
 @dataclass

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -39,9 +40,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sessions", default=DEFAULT_SESSIONS,
                         help=f"sessions folder (default: {DEFAULT_SESSIONS})")
-    parser.add_argument("--arm", default="mujoco", help="arm backend (default: mujoco)")
-    parser.add_argument("--human", default="simulated:noisy",
-                        help="simulated:optimal|noisy|biased or real (default: simulated:noisy)")
+    parser.add_argument("--arm", default="mujoco",
+                        help="mujoco (the simulated arm) or franka (a Franka Panda / FR3 "
+                             "through pylibfranka) (default: mujoco)")
+    parser.add_argument("--human", default=None,
+                        help="with --arm mujoco: simulated:optimal|noisy|biased, or "
+                             "interactive (a person pushes the arm in MuJoCo's viewer); with "
+                             "--arm franka: real (default: simulated:noisy, or real with "
+                             "--arm franka)")
+    parser.add_argument("--robot-ip", default=None,
+                        help="--arm franka: the arm's IP address (default 127.0.0.1, "
+                             "franky-sim; any other address demands a real-time kernel)")
     parser.add_argument("--answers", default=None,
                         help="questionnaire: CSV of typed-up answers (default: asked at the "
                              "terminal for a real person, modelled for a simulated one)")
@@ -71,12 +80,34 @@ def _respondent(args: argparse.Namespace, design, session):
     return TerminalRespondent()
 
 
-def _backends(args: argparse.Namespace, design):
+def _default_human(args: argparse.Namespace) -> None:
+    if args.human is None:
+        args.human = "real" if args.arm == "franka" else "simulated:noisy"
+
+
+def _backends(args: argparse.Namespace, design, resources: contextlib.ExitStack):
+    """The session's backends; a viewer or a robot connection is opened now, before the
+    participant is registered, and closed by ``resources`` when the session ends."""
     from study.simulate import make_backends
 
+    _default_human(args)
     if args.max_attempts < 1:
         raise UsageError(f"--max-attempts must be at least 1, got {args.max_attempts}")
-    return make_backends(design, arm=args.arm, human=args.human, pace=args.pace)
+    try:
+        backends = make_backends(design, arm=args.arm, human=args.human, pace=args.pace,
+                                 robot_ip=args.robot_ip, resources=resources)
+    except (ConnectionError, RuntimeError) as error:
+        # no robot at the address, pylibfranka missing, no display for the viewer
+        raise UsageError(f"--arm {args.arm} --human {args.human}: {error}") from None
+    if args.human == "interactive":
+        from study.humans.interactive import INSTRUCTIONS
+
+        print(f"MuJoCo viewer open. For the participant: {INSTRUCTIONS}")
+    elif args.arm == "franka":
+        ip = args.robot_ip or "127.0.0.1"
+        print(f"connected to the Franka at {ip}; keep the user stop in hand. Before each "
+              "trial the arm moves slowly to the task's start.")
+    return backends
 
 
 def _run(args: argparse.Namespace, design, store: SessionStore, session, backends) -> int:
@@ -104,10 +135,12 @@ def _run(args: argparse.Namespace, design, store: SessionStore, session, backend
 
 def run_new(args: argparse.Namespace) -> int:
     design = load_design(args.protocol)
-    backends = _backends(args, design)  # bad --arm / --human: refused before anything is made
-    store = SessionStore(Path(args.sessions))
-    session = store.create(args.participant, design=design, participant_index=args.index)
-    return _run(args, design, store, session, backends)
+    with contextlib.ExitStack() as resources:
+        # bad --arm / --human, no robot: refused before anything is made
+        backends = _backends(args, design, resources)
+        store = SessionStore(Path(args.sessions))
+        session = store.create(args.participant, design=design, participant_index=args.index)
+        return _run(args, design, store, session, backends)
 
 
 def run_resume(args: argparse.Namespace) -> int:
@@ -120,5 +153,6 @@ def run_resume(args: argparse.Namespace) -> int:
     if session.complete:
         print(f"participant {args.participant}: session already complete")
         return 0
-    return _run(args, design, store, session, _backends(args, design))
+    with contextlib.ExitStack() as resources:
+        return _run(args, design, store, session, _backends(args, design, resources))
 

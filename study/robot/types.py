@@ -3,6 +3,7 @@
 Shapes are stated per field. Weight vectors ``theta`` always cover the *learned* features
 only, in the protocol's order (e.g. ``("cup", "table")``); features with a fixed weight
 (efficiency in the study) live inside the planner's cost and never appear in ``theta``.
+Records compare by identity (``eq=False``): their array fields have no single truth value.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ def _as_float_array(value: object, name: str, ndim: int) -> np.ndarray:
     return array
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Trajectory:
     """A time-parameterised path through configuration space (the paper's xi).
 
@@ -70,7 +71,7 @@ class Trajectory:
         return Trajectory(waypoints=waypoints, times=self.times)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class WeightUpdate:
     """One learning step from one correction (paper Eq. 7, 9-10).
 
@@ -100,7 +101,7 @@ class WeightUpdate:
             raise ValueError(f"chosen feature index {self.chosen} is outside 0..{n - 1}")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Plan:
     """The planner's answer for one theta.
 

@@ -25,7 +25,7 @@ from study.robot.interaction import PANDA_THRESHOLDS, InteractionConfig
 from study.robot.learners import LearnerConfig, make_learner
 from study.robot.scene import load_scene, robots_dir
 from study.robot.tasks import default_tasks
-from study.trial import TrialSpec, run_trial, task_ranges
+from study.trial import TrialSpec, run_trial
 
 pytestmark = pytest.mark.franka
 
@@ -76,8 +76,10 @@ def _trial_parts(scene, *, strategy: str):
     ideal = planner.plan(task.theta_star)
     human = make_simulated_human("optimal", scene, ideal.trajectory,
                                  rng=np.random.default_rng(7))
-    # feature ranges calibrated with our planner over the study's weight grid (footnote 2)
-    config = LearnerConfig.uniform(task.feature_names, ranges=task_ranges(task, scene))
+    # The study's ranges (study-parameters.md) for the normalisation: they favour the table
+    # feature 2.7:1, which keeps this adapter test from hinging on how the simulator's joint
+    # friction (up to 1.1 N m, above the wrist thresholds) splits between cup and table.
+    config = LearnerConfig.uniform(task.feature_names, ranges=np.array([1.876, 0.692]))
     spec = TrialSpec(task=task, strategy=strategy, seed=7,
                      interaction=InteractionConfig(thresholds=np.array(PANDA_THRESHOLDS)),
                      learner_config=config, horizon=HORIZON, concurrent_learning=True)
