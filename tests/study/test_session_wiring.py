@@ -275,34 +275,34 @@ def test_closing_the_viewer_aborts_the_trial(design, headless_viewer):
 
 
 # ----------------------------------------------------------------- the Franka, end to end
-class _PushingSink(_Sink):
-    """The trial's sink plus a simulated person's hand on franky-sim: 15 N down on the hand
-    from 1 s to 3 s of trial time (the simulator's data.xfrc_applied; on hardware the
-    participant pushes)."""
+class _Hand(_Sink):
+    """A simulated person's hand on franky-sim, as a trial sink: 15 N down on the hand from
+    1 s to 3 s of trial time (into the simulator's data.xfrc_applied; on hardware the
+    participant pushes); keeps what the trial reports like ``_Sink``."""
 
-    def __init__(self, sim, recorder):
+    def __init__(self, sim):
         super().__init__()
-        self.sim, self.recorder = sim, recorder
+        self.sim = sim
         self.pushed = False
 
     def joint_state(self, t, q, dq, tau):
         pushing = 1.0 <= t < 3.0
         self.sim.push(np.array([0.0, 0.0, -15.0 if pushing else 0.0, 0.0, 0.0, 0.0]))
         self.pushed |= pushing
-        self.recorder.joint_state(t, q, dq, tau)
+
+
+class _Tee:
+    """Every sink call to each of ``sinks``."""
+
+    def __init__(self, *sinks):
+        self.sinks = sinks
 
     def __getattr__(self, name):
-        forward = getattr(self.recorder, name)
-        mine = {"update": super().update, "trial_end": super().trial_end,
-                "event": super().event}.get(name)
-        if mine is None:
-            return forward
+        def call(*args, **kwargs):
+            for sink in self.sinks:
+                getattr(sink, name)(*args, **kwargs)
 
-        def both(*args, **kwargs):
-            mine(*args, **kwargs)
-            forward(*args, **kwargs)
-
-        return both
+        return call
 
 
 @pytest.mark.franka
@@ -326,10 +326,10 @@ def test_a_franka_session_trial_learns_from_the_push(tmp_path, design):
     with franky_sim_process(home) as sim, contextlib.ExitStack() as resources:
         backends = make_backends(design, arm="franka", human="real", resources=resources)
         with McapRecorder(path, info) as recorder:
-            sink = _PushingSink(sim, recorder)
-            result = backends.run_trial(ctx, sink, lambda: False)
-    assert sink.pushed and result.status == "complete", result.events
-    assert len(result.updates) >= 1 and sink.updates
+            hand = _Hand(sim)
+            result = backends.run_trial(ctx, _Tee(recorder, hand), lambda: False)
+    assert hand.pushed and result.status == "complete", result.events
+    assert len(result.updates) >= 1 and len(hand.updates) == len(result.updates)
     table = design.learned_features.index("table")
     assert result.theta_final[table] > ctx.task.theta0[table] + 0.2
     assert result.theta_final[1 - table] == ctx.task.theta0[1 - table]  # one at a time
