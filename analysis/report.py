@@ -295,7 +295,8 @@ def render_report(content: ReportContent, out_dir: Path | str) -> Path:
     ``FileNotFoundError`` naming a figure or table file that does not exist (a report never
     links to nothing).
     """
-    out = Path(out_dir)
+    # Absolute, so that files named relative to the working directory are linked right.
+    out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     for paths in content.figures.values():
         for path in paths:
@@ -543,7 +544,7 @@ def write_report(
     from analysis.tables import apa_sentence, write_tables
 
     sessions = Path(sessions_dir)
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         loaded = load_sessions(sessions)

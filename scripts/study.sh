@@ -20,4 +20,4 @@ else
   .venv/bin/phri simulate --protocol protocol/hri2018.toml --participants 12 \
     --out "$sessions" --seed "$seed" --jobs 2
 fi
-.venv/bin/phri report "$sessions" --out "$report"
+.venv/bin/phri report "$sessions" --out "$report" --protocol protocol/hri2018.toml

@@ -4,6 +4,8 @@ folder, with the study, the exclusions and the statistics the tables' CSVs hold.
 
 from __future__ import annotations
 
+import os
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -100,13 +102,19 @@ def recorded(tmp_path_factory) -> tuple[Path, object]:
 def report(recorded, tmp_path_factory) -> Path:
     """The report written by ``phri report SESSIONS --out DIR`` (the command under test)."""
     root, _ = recorded
-    out = tmp_path_factory.mktemp("report") / "out"
-    # The loader's warning about the aborted attempt reaches the terminal, not only the page.
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        assert main(["report", str(root), "--out", str(out)]) == 0
+    work = tmp_path_factory.mktemp("report")
+    # --out relative to the working directory, as a researcher types it
+    cwd = os.getcwd()
+    os.chdir(work)
+    try:
+        # The loader's warning about the aborted attempt reaches the terminal, not only the page.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert main(["report", str(root), "--out", "reports/out"]) == 0
+    finally:
+        os.chdir(cwd)
     assert any("aborted: experimenter" in str(w.message) for w in caught)
-    return out / "index.html"
+    return work / "reports" / "out" / "index.html"
 
 
 def test_report_from_sessions_is_self_contained_and_complete(report):
