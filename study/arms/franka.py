@@ -252,10 +252,13 @@ class FrankaArm:
         with self._lock:
             if self._state is None:
                 raise RuntimeError("no state received from the Franka yet")
+            # what the caller has seen: the next wait_for_next_cycle returns a newer state
+            self._seen = self._samples
             return self._state
 
     def wait_for_next_cycle(self) -> ArmState:
-        """The first state newer than the last one returned (blocks up to 1 s)."""
+        """The first state newer than the last one returned by ``read`` or this method
+        (blocks up to 1 s)."""
         with self._new_sample:
             if self._mode is not _Mode.DISCONNECTED:
                 self._new_sample.wait_for(

@@ -86,12 +86,20 @@ def test_a_mouse_push_in_the_real_viewer_is_measured(xvfb):
             time.sleep(0.05)
         time.sleep(1.5)
         _xdotool("mouseup", "3", "keyup", "ctrl", env=env)
-        output, _ = child.communicate(timeout=60)
+        try:
+            output, _ = child.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            # The measurement is printed before the viewer closes; tearing down GLX under
+            # Xvfb sometimes crashes or hangs (GLXBadDrawable), which is not what we test.
+            child.kill()
+            output, _ = child.communicate()
     finally:
         if child.poll() is None:
             child.kill()
             child.wait()
-    result = json.loads(output.strip().splitlines()[-1])
+    lines = [line for line in output.splitlines() if line.startswith("{")]
+    assert lines, f"the viewer session printed no measurement: {output}"
+    result = json.loads(lines[-1])
     assert result["bodies"], f"the double-click selected nothing: {output}"
     assert result["max_push"] > 5.0, result
     # what the arm measured is the viewer's push (within the observer's lag and the lever)
