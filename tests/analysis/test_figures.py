@@ -263,8 +263,6 @@ def test_table1_reads_the_protocol_questionnaire():
     from pathlib import Path
 
     path = Path(__file__).resolve().parents[2] / "protocol" / "hri2018.toml"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
     items = table1.items_from_protocol(path)
     assert list(items["id"]) == [f"Q{k}" for k in range(1, 11)]
     assert set(items["scale"]) == {"success", "correct_update", "undoing", "undo_ease"}
