@@ -127,6 +127,9 @@ class InteractiveHuman:
         return not self.viewer.is_running()
 
     def act(self, t: float, state: ArmState, plan: Trajectory) -> None:
+        if t < self._next_sync - self.period:
+            # the trial clock started again: a new trial with the same person and viewer
+            self._next_sync = -np.inf
         if t < self._next_sync:
             return None
         self._next_sync = t + self.period - 1e-9

@@ -168,3 +168,30 @@ def test_a_person_at_a_real_arm_applies_nothing_simulated(scene):
     assert isinstance(person, Human)
     assert person.act(0.0, arm.read(), _still_plan(arm.read().q)) is None
     assert not person.should_abort() and person.should_abort()
+
+
+def test_the_same_person_keeps_syncing_the_viewer_in_a_second_trial():
+    class CountingViewer:
+        user_scn = None
+        syncs = 0
+
+        class perturb:  # mirrors mujoco.viewer's attribute
+            select = 0
+
+        def sync(self):
+            self.syncs += 1
+
+        def is_running(self):
+            return True
+
+    scene = load_scene("panda")
+    viewer = CountingViewer()
+    person = InteractiveHuman(scene, mujoco.MjData(scene.mj_model), viewer, viewer_rate=10,
+                              realtime=False)
+    q = scene.home
+    plan = Trajectory(waypoints=np.stack([q, q]), times=np.array([0.0, 1.0]))
+    for trial in range(2):
+        before = viewer.syncs
+        for t in np.arange(0.0, 1.0, 0.01):
+            person.act(float(t), None, plan)
+        assert viewer.syncs - before == 10, f"trial {trial}: {viewer.syncs - before} syncs"
