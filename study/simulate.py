@@ -245,28 +245,6 @@ def _no_trial(sink: Any, n_features: int, detail: str) -> None:
     sink.trial_end(0.0, status="aborted", phi_executed=nan, phi_final_plan=nan, phi_ideal=nan)
 
 
-class _FirstPlanReady:
-    """A planner whose first plan, for theta0, was made before the arm moved: a trial's
-    opening plan then costs no time between the move to the start and the first command (the
-    watchdog, 0.1 s in the study, would stop the arm). Plans are deterministic in theta, so
-    the plan is the one ``run_trial`` would have made."""
-
-    def __init__(self, planner: Any, theta0: np.ndarray) -> None:
-        self._planner = planner
-        self._theta0 = np.array(theta0, dtype=float)
-        self._first: Any = planner.plan(self._theta0)
-
-    def plan(self, theta: np.ndarray, **options: Any) -> Any:
-        first, self._first = self._first, None
-        if (first is not None and not options
-                and np.array_equal(np.asarray(theta, dtype=float), self._theta0)):
-            return first
-        return self._planner.plan(theta, **options)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._planner, name)
-
-
 def _franka_backends(design: StudyDesign, scene: Any, robot_ip: str | None,
                      resources: contextlib.ExitStack) -> Callable[..., Any]:
     """One connection for the whole session (closed with ``resources``); before each trial
@@ -283,7 +261,8 @@ def _franka_backends(design: StudyDesign, scene: Any, robot_ip: str | None,
         from study.trial import run_trial
 
         world, spec, learner_config = _trial_parts(design, ctx, concurrent_learning=True)
-        planner = _FirstPlanReady(world.make_planner(), ctx.task.theta0)  # before moving
+        planner = world.make_planner()
+        opening = planner.plan(ctx.task.theta0)  # before the move, not between it and control
         try:
             prepare_for_trial(franka, ctx.task.start)
         except (ConnectionError, RuntimeError) as error:
@@ -293,7 +272,7 @@ def _franka_backends(design: StudyDesign, scene: Any, robot_ip: str | None,
         return run_trial(spec, arm=franka, human=PhysicalHuman(should_abort),
                          learner=make_learner(ctx.condition.strategy, learner_config),
                          planner=planner, sink=sink, should_abort=should_abort,
-                         ideal_plan=world.ideal)
+                         ideal_plan=world.ideal, initial_plan=opening)
 
     return run
 

@@ -230,7 +230,8 @@ def run_trial(spec: TrialSpec, *, arm: ArmBackend, human: Human, learner: Learne
               planner: Planner, sink: TrialSink,
               should_abort: Callable[[], bool] | None = None,
               features: Callable[[Trajectory], np.ndarray] | None = None,
-              ideal_plan: Plan | None = None) -> TrialResult:
+              ideal_plan: Plan | None = None,
+              initial_plan: Plan | None = None) -> TrialResult:
     """Run one trial from the arm's current state to the goal (or an abort / safety stop).
 
     Per control cycle: the human acts (a simulated person's wrench is applied to a
@@ -242,7 +243,10 @@ def run_trial(spec: TrialSpec, *, arm: ArmBackend, human: Human, learner: Learne
     the sink gets the features of the executed trajectory, of the plan for the final theta
     and of the ideal plan for theta*. ``should_abort`` is polled at the update rate.
     features: Phi of a trajectory (default the planner's ``feature_set``); ideal_plan: the
-    planner's plan for theta* if the caller has it already (it is planned otherwise).
+    planner's plan for theta* if the caller has it already (it is planned otherwise);
+    initial_plan: the plan for theta0, made ahead (on hardware, before the move to the start:
+    then no planning time falls between that move and the first command, which a short
+    watchdog would punish); planned here otherwise.
     """
     features = default_features(planner) if features is None else features
     caps = arm.capabilities
@@ -265,9 +269,13 @@ def run_trial(spec: TrialSpec, *, arm: ArmBackend, human: Human, learner: Learne
     horizon_steps = round(spec.horizon * spec.control_rate)
     thresholds = spec.interaction.thresholds
 
+    if initial_plan is not None and not np.allclose(initial_plan.theta, theta):
+        raise ValueError(f"initial_plan is for theta {initial_plan.theta}, the task's theta0 "
+                         f"is {theta}")
+
     state = arm.read()
     t0 = state.time
-    plan = planner.plan(theta)
+    plan = planner.plan(theta) if initial_plan is None else initial_plan
     tracker = PlanTracker(plan.trajectory, gains)
     goal = plan.trajectory.waypoints[-1]
     sink.event(0.0, "start", f"task={spec.task.name} strategy={spec.strategy} "

@@ -65,6 +65,17 @@ class PageParser(HTMLParser):
         self.text.append(data)
 
 
+# every figure of the paper that ``phri figures --paper`` writes
+PAPER_FIGURES = (
+    "fig2_sim2d_optimal",
+    "fig3_sim2d_noisy",
+    "fig5_final_weights",
+    "fig6_dot_over_time",
+    "fig7_away_undoing",
+    "table1_questionnaire",
+)
+
+
 def parse(page: Path) -> PageParser:
     parser = PageParser()
     parser.feed(page.read_text(encoding="utf-8"))
@@ -280,14 +291,7 @@ def test_phri_figures_paper_regenerates_every_figure(tmp_path, capsys):
     args = ["figures", "--paper", "--out", str(out), "--participants", "2", "--sim2d-runs", "5"]
     assert main(args) == 0
     printed = capsys.readouterr().out
-    for name in (
-        "fig2_sim2d_optimal",
-        "fig3_sim2d_noisy",
-        "fig5_final_weights",
-        "fig6_dot_over_time",
-        "fig7_away_undoing",
-        "table1_questionnaire",
-    ):
+    for name in PAPER_FIGURES:
         for suffix in (".png", ".pdf"):
             assert str(out / "figures" / f"{name}{suffix}") in printed
             assert (out / "figures" / f"{name}{suffix}").is_file()
@@ -350,14 +354,7 @@ def test_phri_figures_paper_prints_every_figure_of_the_paper(tmp_path, capsys, m
     assert main(args) == 0
     assert calls == [(3, 0, 2)]
     printed = capsys.readouterr().out
-    for name in (
-        "fig2_sim2d_optimal",
-        "fig3_sim2d_noisy",
-        "fig5_final_weights",
-        "fig6_dot_over_time",
-        "fig7_away_undoing",
-        "table1_questionnaire",
-    ):
+    for name in PAPER_FIGURES:
         for suffix in (".png", ".pdf"):
             assert f"  {out / 'figures' / name}{suffix}\n" in printed
     assert f"report: {out / 'index.html'}" in printed
