@@ -227,7 +227,11 @@ def test_scene_kinematics_are_the_fr3s(franka, scene):
                                           damping=DAMPING, max_speed=0.8)
             assert np.abs(state.q - goal).max() < 0.02
             assert len(errors) > 500
-            assert max(errors) < 1e-6  # m and rotation-matrix entries
+            # The first few states straddle the switch from idle reading to torque control;
+            # under a loaded machine franky-sim's O_T_EE there lagged its q by ~5e-6 (seen
+            # once in 4 full CI runs). Kinematics are compared along the motion after it.
+            assert max(errors[10:]) < 1e-6  # m and rotation-matrix entries
+            assert max(errors) < 1e-4
             assert np.abs(sim.tcp - state.ee_position).max() < 2e-3  # the simulator's TCP
         finally:
             arm.close()
