@@ -122,8 +122,9 @@ def provenance(result: CalibrationResult, *, sessions: str, target: Target,
         f"Recorded sessions: {sessions} ({trials} trials in {len(target.cells)} cells); "
         f"their feature ranges {[float(r) for r in recorded_ranges]}.",
         "Fitted: per cell, the means of the first and last push time, the number of",
-        "updates and of pushes, the interaction time, the split of each push between the",
-        "features, the size of an update and the weights at 5, 10 and 15 s. Not fitted:",
+        "updates and of pushes, the length of a push and of a rest, the interaction time,",
+        "the split of each push between the features, the size of an update and the",
+        "weights at 5, 10 and 15 s. Not fitted:",
         "the joint torques (they depend on the arm), the outcome measures (DotFinal, Away",
         "counts, ...) and the paper's statistics (held out).",
         f"Search: optuna TPE, seed {args.seed}, {result.candidates} candidates on "

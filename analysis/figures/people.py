@@ -17,11 +17,12 @@ from analysis.metrics import compute_measures
 from study.calibration.summaries import trial_summary
 from study.recording.trial_log import TrialLog
 
-FITTED = ("onset", "last", "updates", "bouts", "interaction", "cup_share", "step",
-          "theta_cup@10", "theta_table@10")
+FITTED = ("onset", "last", "updates", "bouts", "push_length", "pause", "interaction",
+          "cup_share", "step", "theta_cup@10", "theta_table@10")
 HELD_OUT = ("DotFinal", "CupAway", "TableAway")
 TITLES = {"onset": "first update (s)", "last": "last update (s)", "updates": "updates",
-          "bouts": "pushes", "interaction": "interaction (s)",
+          "bouts": "pushes", "push_length": "push length (s)",
+          "pause": "rest between pushes (s)", "interaction": "interaction (s)",
           "cup_share": "push split: cup share", "step": r"update size $|\Delta\theta|_1$",
           "theta_cup@10": r"$\theta_{cup}$ at 10 s",
           "theta_table@10": r"$\theta_{table}$ at 10 s", "DotFinal": "DotFinal (held out)",

@@ -1,11 +1,11 @@
 """Fitting a population of simulated participants to recorded sessions.
 
 The fit compares summary statistics of how people teach (``study.calibration.summaries``:
-update timing and count, pushes, interaction time, the split of each push between the
-features, the weights' path at 5, 10 and 15 s) between the recorded trials and trials
-simulated with a candidate population, cell by cell (task x strategy). It never looks at
-the paper's measures of the final outcome or its statistics, which stay held out for
-validation.
+update timing and count, pushes and the rests between them, interaction time, the split
+of each push between the features, the weights' path at 5, 10 and 15 s) between the
+recorded trials and trials simulated with a candidate population, cell by cell (task x
+strategy). It never looks at the paper's measures of the final outcome or its statistics,
+which stay held out for validation.
 
 Procedure (``calibrate``), seeded and resumable:
 1. search: optuna's TPE sampler proposes candidates for the parameters of ``SEARCH_SPACE``
@@ -39,10 +39,11 @@ from study.recording.trial_log import TrialLog
 # on the arm's geometry (the same push loads a JACO2's joints and a Panda's differently), and
 # fitting them fought the update size: at the recorded torques our updates came out 3 times
 # smaller than the recorded ones (median |dtheta|_1 0.06-0.08 against 0.20-0.24).
-FITTED_STATISTICS = ("onset", "last", "updates", "bouts", "interaction", "cup_share", "step")
+FITTED_STATISTICS = ("onset", "last", "updates", "bouts", "push_length", "pause",
+                     "interaction", "cup_share", "step")
 MISSING_PENALTY = 9.0  # a statistic 3 sd off
-SD_FLOOR = {"onset": 0.3, "last": 0.5, "updates": 2.0, "bouts": 0.5, "interaction": 0.2,
-            "cup_share": 0.05, "step": 0.03}
+SD_FLOOR = {"onset": 0.3, "last": 0.5, "updates": 2.0, "bouts": 0.5, "push_length": 0.2,
+            "pause": 0.3, "interaction": 0.2, "cup_share": 0.05, "step": 0.03}
 THETA_SD_FLOOR = 0.1
 
 
@@ -72,7 +73,7 @@ SEARCH_SPACE: dict[str, SearchParameter] = {
     "sequential_share": SearchParameter(0.0, 1.0),
     # how hard and how noisily
     "max_force_median": SearchParameter(6.0, 30.0, log=True),
-    "max_torque_median": SearchParameter(0.8, 6.0, log=True),
+    "max_torque_median": SearchParameter(0.8, 10.0, log=True),
     "ramp_time_median": SearchParameter(0.05, 3.0, log=True),
     "noise_force_median": SearchParameter(0.0, 6.0),
     # coupling, grip, and how much cleaner they push when told one-at-a-time

@@ -11,6 +11,10 @@ Per trial (``trial_summary``):
               ``BOUT_GAP`` s (a contact above threshold for at least one update period; a
               single crossing is not a push: in the recorded study most of them are the
               arm's own wrist torque readings, identical to 0.1 N m, 0.9 s apart)
+  push_length mean time from the first to the last update of a push (s; NaN with no push)
+  pause       mean time from the last update of a push to the first of the next (s; NaN
+              with fewer than two pushes): with ``bouts`` and ``interaction`` these tell
+              short pushes with long rests from long pushes with short ones
   interaction seconds with any joint torque above threshold (samples x sample period)
   step        median |dtheta|_1 of the trial's updates (how much one update teaches)
   arm_torque, wrist_torque  mean over the samples above threshold of sum |tau_j| over the
@@ -131,7 +135,8 @@ def interaction_seconds(log: TrialLog) -> float:
 def summary_names(feature_names: Sequence[str]) -> tuple[str, ...]:
     """Keys of ``trial_summary`` in order."""
     path = tuple(f"theta_{f}@{t:g}" for t in PATH_TIMES for f in feature_names)
-    return ("onset", "last", "updates", "bouts", "interaction", "cup_share", "step",
+    return ("onset", "last", "updates", "bouts", "push_length", "pause", "interaction",
+            "cup_share", "step",
             "arm_torque", "wrist_torque", *path, "undo_share")
 
 
@@ -150,6 +155,11 @@ def trial_summary(log: TrialLog, ranges: Sequence[float], *,
         "last": float(times[runs[-1][1]]) if runs else math.nan,
         "updates": float(times.size),
         "bouts": float(len(runs)),
+        "push_length": (float(np.mean([times[b] - times[a] for a, b in runs]))
+                        if runs else math.nan),
+        "pause": (float(np.mean([times[runs[k + 1][0]] - times[runs[k][1]]
+                                 for k in range(len(runs) - 1)]))
+                  if len(runs) > 1 else math.nan),
         "interaction": interaction_seconds(log),
         "cup_share": push_split(log, ranges, strategy=strategy),
         "step": float(np.median(steps)) if steps.size else math.nan,

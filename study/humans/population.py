@@ -79,7 +79,8 @@ POPULATION_PARAMETERS: dict[str, ParameterInfo] = {
     # holding the cup while moving the hand, and pushing more cleanly when told the robot
     # learns one aspect per push
     "grip_mean": ParameterInfo(0.0, 1.0,
-                               "share of the hand rotation of a push that they resist"),
+                               "share of the unintended hand motion of a push that they "
+                               "resist (a force's turn, a torque's shift)"),
     "grip_sd": ParameterInfo(0.0, 1.0, "its sd per person (clipped to [0, 1])"),
     "isolation": ParameterInfo(0.0, 1.0, "told one-at-a-time: share of the grip's gap to 1 "
                                          "closed and of the couplings removed"),

@@ -19,8 +19,9 @@ with what the recorded study shows people do (paper Sections 1 and 5, Fig. 1):
   tolerate) first (``attention``);
 - a push meant for one aspect changes the other: pushing the hand down also tilts the cup
   (``bias``) and turning the cup upright also presses the hand down (``tilt_coupling``);
-  they hold the cup's orientation while moving the hand only partly (``grip``), and more so
-  when told the robot learns one aspect per push (``isolation``, ``PersonParameters.told``);
+  holding the hand, they resist part of the motion they do not mean (``grip``): the cup's
+  turn while they move the hand, the hand's shift while they turn the cup; more so when
+  told the robot learns one aspect per push (``isolation``, ``PersonParameters.told``);
 - an aspect that was right at the start and went wrong through the robot's learning is
   undone only with probability ``undo`` per push.
 
@@ -99,9 +100,11 @@ class PersonParameters:
     during the push, perception_delay + reaction_delay s later): people push only as hard
     as it takes (the recorded torques sit just above the thresholds); 0: full force at
     once.
-    Grip: grip (0-1): the share of the hand's rotation that their push would cause on the
-    arm (under its joint stiffness) that they resist with their hand, holding the cup's
-    orientation while moving it (1: a pure translation, 0: a bare force); isolation (0-1):
+    Grip: grip (0-1): the share of the unintended hand motion that their push would cause
+    on the arm (under its joint stiffness) that they resist with their hand: the rotation
+    of a force (holding the cup's orientation while moving it, ``grip_torque``) and the
+    translation of a torque (holding the cup in place while turning it, ``grip_force``); 1:
+    a pure translation or a pure turn, 0: a bare force or torque; isolation (0-1):
     what they do when told the robot learns one aspect per push (``told``): the grip closes
     this share of its gap to 1 and both couplings shrink by it.
     """
@@ -197,6 +200,15 @@ def _tilt(axis: np.ndarray) -> float:
     return math.acos(min(1.0, max(-1.0, float(axis[2]))))
 
 
+def _cancelling(rows: np.ndarray, other: np.ndarray, compliance: np.ndarray,
+                push: np.ndarray) -> np.ndarray:
+    """(3,) the part of a wrench along ``rows`` (the hand Jacobian's 3 rows of one kind,
+    (3, dof)) that cancels the hand motion of that kind which ``push`` along ``other`` would
+    cause on an arm of joint ``compliance`` (dof,): (A K^-1 A^T)^-1 A K^-1 B^T push."""
+    weighted = rows * compliance  # A K^-1
+    return np.linalg.solve(weighted @ rows.T, weighted @ (other.T @ push))
+
+
 def _towards_upright(axis: np.ndarray) -> np.ndarray:
     """Unit rotation axis (3,) that turns the cup axis (3,) towards upright (axis x e_z
     normalised; zeros when the cup is upright)."""
@@ -225,7 +237,8 @@ class SimulatedHuman:
     error and the mean excess tilt of its waypoints, the torque turning the cup about the
     axis that rights the most tilted of them. With ``grip`` > 0 the push's force comes with
     the torque that cancels that share of the hand rotation the force would cause on the
-    arm (``grip_torque``, joint stiffness ``stiffness``).
+    arm (``grip_torque``, joint stiffness ``stiffness``), and its torque with the force that
+    cancels that share of the hand's displacement (``grip_force``).
 
     Which aspects were wrong from the start is read from the first plan they see (the
     robot's opening plan, as the study showed participants the default trajectory); any
@@ -377,10 +390,22 @@ class SimulatedHuman:
         if self.params.grip == 0 or not np.any(force):
             return np.zeros(3)
         kin = hand_kinematics(self.scene, state.q[None, :])
-        linear, angular = kin.linear[0], kin.angular[0]
-        weighted = angular * self._compliance  # Jw K^-1, (3, dof)
-        hold = np.linalg.solve(weighted @ angular.T, weighted @ (linear.T @ force))
-        return -self.params.grip * hold
+        return -self.params.grip * _cancelling(kin.angular[0], kin.linear[0],
+                                               self._compliance, force)
+
+    def grip_force(self, torque: np.ndarray, state: ArmState) -> np.ndarray:
+        """(3,) N: the other half of the grip. Turning the cup, the person holds the hand
+        where it is and resists ``grip`` of the displacement that ``torque`` alone would
+        give it on the arm, F = -(Jv K^-1 Jv^T)^-1 Jv K^-1 Jw^T torque (``grip_torque``'s
+        quasi-static arm): righting a cup does not also move it. On an arm whose wrist
+        joints are parallel to its elbow (the Panda's 2, 4 and 6) a bare cup-righting
+        torque also loads the elbow above its threshold and the robot reads a height
+        correction; the recorded study's cup corrections left the table weight alone."""
+        if self.params.grip == 0 or not np.any(torque):
+            return np.zeros(3)
+        kin = hand_kinematics(self.scene, state.q[None, :])
+        return -self.params.grip * _cancelling(kin.linear[0], kin.angular[0],
+                                               self._compliance, torque)
 
     def wrong_on(self, plan: Trajectory) -> tuple[str, ...]:
         """The aspects whose error exceeds its margin somewhere along ``plan`` (the
@@ -495,8 +520,10 @@ class SimulatedHuman:
             force = _clip_norm(p.force_gain * position_error, p.max_force)
         if together or "tilt" in self._attended:
             torque = _clip_norm(p.torque_gain * excess_tilt * towards_upright, p.max_torque)
+        held = self.grip_force(torque, state)  # from the torque they mean, before couplings
         force = force + self._tilt_coupling_force(torque)
         torque = torque + self._bias_torque(force, state) + self.grip_torque(force, state)
+        force = force + held
         effort = self._ramp(t)
         force, torque = effort * force, effort * torque
         wrench = np.concatenate([force, torque]) + self._motor_noise(force, torque)

@@ -49,6 +49,9 @@ def test_timing_counts_and_path_of_a_hand_built_trial():
     summary = trial_summary(log, ranges=(2.0, 1.0))
     assert summary["onset"] == 4.0 and summary["last"] == 9.1
     assert summary["updates"] == 6 and summary["bouts"] == 2
+    # pushes 4.0-4.2 and 9.0-9.1: lengths 0.2 and 0.1 s, one rest of 4.8 s between them
+    assert summary["push_length"] == pytest.approx(0.15)
+    assert summary["pause"] == pytest.approx(4.8)
     assert pushes(log.update_times) == [(0, 2), (3, 4)]
     assert summary["interaction"] == pytest.approx(0.3)
     # |dtheta|_1 per update: .5 .5 .4 .3 .1 .1 -> median (.3 + .4) / 2
@@ -87,6 +90,9 @@ def test_undo_share_and_empty_trials():
     summary = trial_summary(empty, ranges=(1.0, 1.0))
     assert math.isnan(summary["onset"]) and summary["updates"] == 0
     assert summary["bouts"] == 0 and math.isnan(summary["cup_share"])
+    assert math.isnan(summary["push_length"]) and math.isnan(summary["pause"])
+    one_push = trial_summary(_log([1.0, 1.1], [[0.0, 0.1], [0.0, 0.2]]), ranges=(1.0, 1.0))
+    assert one_push["push_length"] == pytest.approx(0.1) and math.isnan(one_push["pause"])
     assert math.isnan(summary["step"]) and math.isnan(summary["arm_torque"])
     assert bout_count(np.array([1.0, 1.5, 2.1])) == 2  # 0.5 s apart joins, 0.6 s splits
     assert pushes(np.array([1.0, 1.5, 2.1])) == [(0, 1)]  # the lone 2.1 is no push

@@ -356,6 +356,30 @@ def test_the_grip_cancels_its_share_of_the_hand_rotation_on_the_arm(scene):
                        rng=np.random.default_rng(0), stiffness=np.zeros(7))
 
 
+def test_turning_the_cup_they_hold_their_share_of_the_hand_in_place(scene):
+    from study.robot.features import hand_kinematics
+
+    stiffness = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])
+    q = _lowered_home(scene)
+    state = _state(scene, q)
+    kin = hand_kinematics(scene, q[None, :])
+    jacobian = np.vstack([kin.linear[0], kin.angular[0]])
+    torque = np.array([2.0, -1.0, 0.0])  # about a horizontal axis: righting a cup
+
+    def motion(wrench):  # how the hand moves and turns when the joints give way
+        return jacobian @ ((jacobian.T @ wrench) / stiffness)
+
+    bare = motion(np.r_[0.0, 0.0, 0.0, torque])
+    assert np.linalg.norm(bare[:3]) > 1e-5  # a bare torque moves the hand too
+    for grip in (0.0, 0.4, 1.0):
+        person = SimulatedHuman(scene, _still(scene, q), replace(PersonParameters(), grip=grip),
+                                rng=np.random.default_rng(0), stiffness=stiffness)
+        held = motion(np.r_[person.grip_force(torque, state), torque])
+        np.testing.assert_allclose(held[:3], (1 - grip) * bare[:3], atol=1e-12)
+        if grip == 1.0:  # a pure turn, and still a turn the way the torque meant
+            assert held[3:] @ torque > 0
+
+
 def test_push_errors_grow_with_the_push_and_a_push_does_not_overshoot(scene):
     home = np.array(scene.home)
     desired = _still(scene, _lowered_home(scene), duration=6.0)
