@@ -74,8 +74,9 @@ def test_the_panda_update_is_the_exact_one_to_first_order():
 
 @pytest.mark.skipif(not AUTHORS.is_dir(), reason="the authors' recorded study is not here")
 def test_the_jaco_update_is_the_exact_one_to_first_order():
-    import pinocchio as pin
     import tomllib
+
+    import pinocchio as pin
 
     from study.importers.iact_control.kinematics import JacoModel, waypoint_features
 
