@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
 PUSHES = ("12 N down", "1.5 N m righting", "1.5 N m righting, held")
 SHARES = (0.15, 0.3)
 _STEP = 1e-6  # rad, central differences of the per-waypoint features
@@ -78,7 +79,7 @@ def jaco_rows(root: Path, study) -> list[tuple]:
 
     from study.importers.iact_control.kinematics import JacoModel, link_poses, waypoint_features
 
-    protocol = tomllib.loads(Path("protocol/hri2018-jaco.toml").read_text())
+    protocol = tomllib.loads((ROOT / "protocol" / "hri2018-jaco.toml").read_text())
     model_table = protocol["robot"]["model"]
     robot = JacoModel.from_urdf((root / model_table["urdf"]).read_text(),
                                 joint_names=tuple(model_table["joint_names"]),
@@ -119,7 +120,7 @@ def panda_rows(study) -> list[tuple]:
     from study.robot.features import FeatureSet, hand_kinematics
     from study.robot.scene import hand_pose
 
-    design = load_design("protocol/hri2018.toml")
+    design = load_design(ROOT / "protocol" / "hri2018.toml")
     rows = []
     for task in ("one_feature", "two_feature"):
         world = task_world(design, task)
@@ -154,7 +155,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iact-root", required=True, type=Path)
     args = parser.parse_args()
-    design = load_design("protocol/hri2018.toml")
+    design = load_design(ROOT / "protocol" / "hri2018.toml")
     study = {"thresholds": np.asarray(design.interaction.torque_thresholds, dtype=float),
              "mu": design.interaction.admittance_gain,
              "alpha": np.asarray(design.learner.alpha, dtype=float),
