@@ -381,19 +381,26 @@ class SimulatedHuman:
             state.ee_rotation @ self.scene.cup_axis)
         return errors.mean(axis=0), float(excess.mean()), _towards_upright(worst)
 
-    def grip_torque(self, force: np.ndarray, state: ArmState) -> np.ndarray:
+    def hand_jacobian(self, state: ArmState) -> tuple[np.ndarray, np.ndarray]:
+        """(Jv, Jw), each (3, dof): the hand's linear and angular Jacobian at ``state``."""
+        kin = hand_kinematics(self.scene, state.q[None, :])
+        return kin.linear[0], kin.angular[0]
+
+    def grip_torque(self, force: np.ndarray, state: ArmState, *,
+                    jacobian: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """(3,) N m: the torque with which the person, holding the hand, resists ``grip``
         of the rotation that ``force`` alone would give it on the arm. Quasi-statically a
         wrench w moves the joints by K^-1 J^T w and turns the hand by Jw K^-1 J^T w (J =
         (Jv; Jw) at the hand, K the joint stiffness); the torque that cancels the turn is
-        T = -(Jw K^-1 Jw^T)^-1 Jw K^-1 Jv^T force."""
+        T = -(Jw K^-1 Jw^T)^-1 Jw K^-1 Jv^T force. ``jacobian``: ``hand_jacobian(state)``
+        when the caller has it."""
         if self.params.grip == 0 or not np.any(force):
             return np.zeros(3)
-        kin = hand_kinematics(self.scene, state.q[None, :])
-        return -self.params.grip * _cancelling(kin.angular[0], kin.linear[0],
-                                               self._compliance, force)
+        linear, angular = self.hand_jacobian(state) if jacobian is None else jacobian
+        return -self.params.grip * _cancelling(angular, linear, self._compliance, force)
 
-    def grip_force(self, torque: np.ndarray, state: ArmState) -> np.ndarray:
+    def grip_force(self, torque: np.ndarray, state: ArmState, *,
+                   jacobian: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """(3,) N: the other half of the grip. Turning the cup, the person holds the hand
         where it is and resists ``grip`` of the displacement that ``torque`` alone would
         give it on the arm, F = -(Jv K^-1 Jv^T)^-1 Jv K^-1 Jw^T torque (``grip_torque``'s
@@ -403,9 +410,8 @@ class SimulatedHuman:
         correction; the recorded study's cup corrections left the table weight alone."""
         if self.params.grip == 0 or not np.any(torque):
             return np.zeros(3)
-        kin = hand_kinematics(self.scene, state.q[None, :])
-        return -self.params.grip * _cancelling(kin.linear[0], kin.angular[0],
-                                               self._compliance, torque)
+        linear, angular = self.hand_jacobian(state) if jacobian is None else jacobian
+        return -self.params.grip * _cancelling(linear, angular, self._compliance, torque)
 
     def wrong_on(self, plan: Trajectory) -> tuple[str, ...]:
         """The aspects whose error exceeds its margin somewhere along ``plan`` (the
@@ -520,9 +526,12 @@ class SimulatedHuman:
             force = _clip_norm(p.force_gain * position_error, p.max_force)
         if together or "tilt" in self._attended:
             torque = _clip_norm(p.torque_gain * excess_tilt * towards_upright, p.max_torque)
-        held = self.grip_force(torque, state)  # from the torque they mean, before couplings
+        # both halves of the grip at one Jacobian (about 0.1 ms of kinematics per decision)
+        jacobian = self.hand_jacobian(state) if p.grip > 0 else None
+        held = self.grip_force(torque, state, jacobian=jacobian)  # the torque they mean
         force = force + self._tilt_coupling_force(torque)
-        torque = torque + self._bias_torque(force, state) + self.grip_torque(force, state)
+        torque = torque + self._bias_torque(force, state) + self.grip_torque(
+            force, state, jacobian=jacobian)
         force = force + held
         effort = self._ramp(t)
         force, torque = effort * force, effort * torque
