@@ -136,8 +136,7 @@ def summary_names(feature_names: Sequence[str]) -> tuple[str, ...]:
     """Keys of ``trial_summary`` in order."""
     path = tuple(f"theta_{f}@{t:g}" for t in PATH_TIMES for f in feature_names)
     return ("onset", "last", "updates", "bouts", "push_length", "pause", "interaction",
-            "cup_share", "step",
-            "arm_torque", "wrist_torque", *path, "undo_share")
+            "cup_share", "step", "arm_torque", "wrist_torque", *path, "undo_share")
 
 
 def trial_summary(log: TrialLog, ranges: Sequence[float], *,
