@@ -330,26 +330,34 @@ def test_told_one_at_a_time_they_grip_more_and_couple_less():
     assert person.told("one_at_a_time_exact") == told
 
 
-def test_the_grip_cancels_its_share_of_the_hand_rotation_on_the_arm(scene):
+GRIP_STIFFNESS = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])  # N m / rad
+
+
+def _yielding_arm(scene):
+    """(q, state, motion): a pose, its state, and how the hand moves and turns, (6,), when
+    the joints give way to a hand wrench (6,) under ``GRIP_STIFFNESS``."""
     from study.robot.features import hand_kinematics
 
-    stiffness = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])
     q = _lowered_home(scene)
-    state = _state(scene, q)
     kin = hand_kinematics(scene, q[None, :])
     jacobian = np.vstack([kin.linear[0], kin.angular[0]])
+    return q, _state(scene, q), lambda wrench: jacobian @ ((jacobian.T @ wrench)
+                                                           / GRIP_STIFFNESS)
+
+
+def _gripping(scene, q, grip):
+    return SimulatedHuman(scene, _still(scene, q), replace(PersonParameters(), grip=grip),
+                          rng=np.random.default_rng(0), stiffness=GRIP_STIFFNESS)
+
+
+def test_the_grip_cancels_its_share_of_the_hand_rotation_on_the_arm(scene):
+    q, state, motion = _yielding_arm(scene)
     force = np.array([0.0, 0.0, -15.0])
-
-    def rotation(wrench):  # how the hand turns when the joints give way to the wrench
-        return kin.angular[0] @ ((jacobian.T @ wrench) / stiffness)
-
-    bare = rotation(np.r_[force, 0.0, 0.0, 0.0])
+    bare = motion(np.r_[force, 0.0, 0.0, 0.0])[3:]
     assert np.linalg.norm(bare) > 1e-4
     for grip in (0.0, 0.4, 1.0):
-        person = SimulatedHuman(scene, _still(scene, q), replace(PersonParameters(), grip=grip),
-                                rng=np.random.default_rng(0), stiffness=stiffness)
-        torque = person.grip_torque(force, state)
-        np.testing.assert_allclose(rotation(np.r_[force, torque]), (1 - grip) * bare,
+        torque = _gripping(scene, q, grip).grip_torque(force, state)
+        np.testing.assert_allclose(motion(np.r_[force, torque])[3:], (1 - grip) * bare,
                                    atol=1e-12)
     with pytest.raises(ValueError, match="stiffness"):
         SimulatedHuman(scene, _still(scene, q), PersonParameters(),
@@ -357,27 +365,20 @@ def test_the_grip_cancels_its_share_of_the_hand_rotation_on_the_arm(scene):
 
 
 def test_turning_the_cup_they_hold_their_share_of_the_hand_in_place(scene):
-    from study.robot.features import hand_kinematics
-
-    stiffness = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])
-    q = _lowered_home(scene)
-    state = _state(scene, q)
-    kin = hand_kinematics(scene, q[None, :])
-    jacobian = np.vstack([kin.linear[0], kin.angular[0]])
+    q, state, motion = _yielding_arm(scene)
     torque = np.array([2.0, -1.0, 0.0])  # about a horizontal axis: righting a cup
-
-    def motion(wrench):  # how the hand moves and turns when the joints give way
-        return jacobian @ ((jacobian.T @ wrench) / stiffness)
-
     bare = motion(np.r_[0.0, 0.0, 0.0, torque])
     assert np.linalg.norm(bare[:3]) > 1e-5  # a bare torque moves the hand too
     for grip in (0.0, 0.4, 1.0):
-        person = SimulatedHuman(scene, _still(scene, q), replace(PersonParameters(), grip=grip),
-                                rng=np.random.default_rng(0), stiffness=stiffness)
+        person = _gripping(scene, q, grip)
         held = motion(np.r_[person.grip_force(torque, state), torque])
         np.testing.assert_allclose(held[:3], (1 - grip) * bare[:3], atol=1e-12)
         if grip == 1.0:  # a pure turn, and still a turn the way the torque meant
             assert held[3:] @ torque > 0
+        # the Jacobian passed in gives the same push
+        np.testing.assert_array_equal(
+            person.grip_force(torque, state, jacobian=person.hand_jacobian(state)),
+            person.grip_force(torque, state))
 
 
 def test_push_errors_grow_with_the_push_and_a_push_does_not_overshoot(scene):
