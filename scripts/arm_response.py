@@ -42,19 +42,16 @@ def _righting_axis(cup_axis: np.ndarray) -> np.ndarray:
     return axis / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
 
 
-def _held_force(linear: np.ndarray, angular: np.ndarray, torque: np.ndarray,
-                compliance: np.ndarray) -> np.ndarray:
-    """The force that cancels the hand displacement of ``torque`` on an arm of joint
-    ``compliance`` (dof,) (``SimulatedHuman.grip_force`` at grip 1)."""
-    weighted = linear * compliance
-    return -np.linalg.solve(weighted @ linear.T, weighted @ (angular.T @ torque))
-
-
 def _wrenches(linear, angular, cup_axis, compliance) -> dict[str, np.ndarray]:
+    """The three pushes; held: plus the force that cancels the hand displacement of the
+    torque on an arm of joint ``compliance`` (``SimulatedHuman.grip_force`` at grip 1)."""
+    from study.humans.simulated import cancelling_wrench
+
     torque = 1.5 * _righting_axis(cup_axis)
+    held = -cancelling_wrench(linear, angular, compliance, torque)
     return {PUSHES[0]: np.r_[0.0, 0.0, -12.0, 0.0, 0.0, 0.0],
             PUSHES[1]: np.r_[0.0, 0.0, 0.0, torque],
-            PUSHES[2]: np.r_[_held_force(linear, angular, torque, compliance), torque]}
+            PUSHES[2]: np.r_[held, torque]}
 
 
 def _update(jacobian, gradient, wrench, *, thresholds, mu, alpha, weights) -> np.ndarray:
@@ -74,73 +71,107 @@ def _gradient(features, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def jaco_rows(root: Path, study) -> list[tuple]:
-    import pinocchio as pin
+class JacoArm:
+    """The authors' JACO2 from their URDF (ROOT: their repository), with their features."""
 
-    from study.importers.iact_control.kinematics import JacoModel, link_poses, waypoint_features
+    def __init__(self, root: Path) -> None:
+        from study.importers.iact_control.kinematics import JacoModel
 
-    protocol = tomllib.loads((ROOT / "protocol" / "hri2018-jaco.toml").read_text())
-    model_table = protocol["robot"]["model"]
-    robot = JacoModel.from_urdf((root / model_table["urdf"]).read_text(),
-                                joint_names=tuple(model_table["joint_names"]),
-                                end_effector_frame=model_table["end_effector_frame"],
-                                source=str(root / model_table["urdf"]))
-    data = robot.model.createData()
-    columns = [robot.model.joints[robot.model.getJointId(name)].idx_v
-               for name in model_table["joint_names"]]
+        self.protocol = tomllib.loads((ROOT / "protocol" / "hri2018-jaco.toml").read_text())
+        model = self.protocol["robot"]["model"]
+        self.robot = JacoModel.from_urdf((root / model["urdf"]).read_text(),
+                                         joint_names=tuple(model["joint_names"]),
+                                         end_effector_frame=model["end_effector_frame"],
+                                         source=str(root / model["urdf"]))
+        self._data = self.robot.model.createData()
+        self._columns = [self.robot.model.joints[self.robot.model.getJointId(name)].idx_v
+                         for name in model["joint_names"]]
 
-    def features(q):
-        cup, table = waypoint_features(robot, q[None, :])
+    def features(self, q: np.ndarray) -> np.ndarray:
+        """(cup, table) of one waypoint: |R00| + |R10| and the link's height."""
+        from study.importers.iact_control.kinematics import waypoint_features
+
+        cup, table = waypoint_features(self.robot, q[None, :])
         return np.array([cup[0], table[0]])
 
-    goal = np.array(protocol["tasks"]["one_feature"]["goal"])
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """(6, dof) the end-effector link's Jacobian, world-aligned (linear; angular)."""
+        import pinocchio as pin
+
+        full = pin.computeFrameJacobian(self.robot.model, self._data,
+                                        self.robot.pin_configuration(q), self.robot.frame_id,
+                                        pin.LOCAL_WORLD_ALIGNED)
+        return full[:, self._columns]
+
+    def cup_axis(self, q: np.ndarray) -> np.ndarray:
+        """The link's x axis (the authors' cup axis), pointing up."""
+        from study.importers.iact_control.kinematics import link_poses
+
+        axis = link_poses(self.robot, q[None, :])[1][0][:, 0]
+        return axis if axis[2] >= 0 else -axis
+
+
+class PandaArm:
+    """Our Panda with the protocol's features (cup sin^2(tilt), table height)."""
+
+    def __init__(self, scene, feature_names) -> None:
+        from study.robot.features import FeatureSet
+
+        self.scene = scene
+        self._features = FeatureSet(scene, feature_names)
+
+    def features(self, q: np.ndarray) -> np.ndarray:
+        """(cup, table) of one waypoint (a two-waypoint path: the start is skipped)."""
+        return self._features.evaluate(np.vstack([q, q]))
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        from study.robot.features import hand_kinematics
+
+        kin = hand_kinematics(self.scene, q[None, :])
+        return np.vstack([kin.linear[0], kin.angular[0]])
+
+    def cup_axis(self, q: np.ndarray) -> np.ndarray:
+        from study.robot.scene import hand_pose
+
+        return hand_pose(self.scene, q)[1] @ self.scene.cup_axis
+
+
+def _rows(name, arm, poses, compliance, study) -> list[tuple]:
     rows = []
-    for task in ("one_feature", "two_feature"):
-        start = np.array(protocol["tasks"][task]["start"])
-        for share in SHARES:
-            q = start + share * (goal - start)
-            jacobian = pin.computeFrameJacobian(robot.model, data, robot.pin_configuration(q),
-                                                robot.frame_id, pin.LOCAL_WORLD_ALIGNED)
-            jacobian = jacobian[:, columns]
-            cup_axis = link_poses(robot, q[None, :])[1][0][:, 0]  # the link's x axis
-            cup_axis = cup_axis if cup_axis[2] >= 0 else -cup_axis
-            gradient = _gradient(features, q)
-            # the JACO2 ran in Kinova's admittance mode: no joint stiffness to weigh by
-            wrenches = _wrenches(jacobian[:3], jacobian[3:], cup_axis, np.ones(q.size))
-            for push, wrench in wrenches.items():
-                rows.append(("JACO2", task, share, _tilt(cup_axis), push,
-                             _update(jacobian, gradient, wrench, **study)))
+    for task, share, q in poses:
+        jacobian, cup_axis = arm.jacobian(q), arm.cup_axis(q)
+        gradient = _gradient(arm.features, q)
+        for push, wrench in _wrenches(jacobian[:3], jacobian[3:], cup_axis, compliance).items():
+            rows.append((name, task, share, _tilt(cup_axis), push,
+                         _update(jacobian, gradient, wrench, **study)))
     return rows
+
+
+def jaco_rows(root: Path, study) -> list[tuple]:
+    arm = JacoArm(root)
+    tasks = arm.protocol["tasks"]
+    goal = np.array(tasks["one_feature"]["goal"])
+    poses = [(task, share, np.array(tasks[task]["start"])
+              + share * (goal - np.array(tasks[task]["start"])))
+             for task in ("one_feature", "two_feature") for share in SHARES]
+    # the JACO2 ran in Kinova's admittance mode: no joint stiffness to weigh by
+    return _rows("JACO2", arm, poses, np.ones(goal.size), study)
 
 
 def panda_rows(study) -> list[tuple]:
     from study.arms.control import PANDA_STIFFNESS, TrackingReference
     from study.assembly import task_world
     from study.design import load_design
-    from study.robot.features import FeatureSet, hand_kinematics
-    from study.robot.scene import hand_pose
 
     design = load_design(ROOT / "protocol" / "hri2018.toml")
     rows = []
     for task in ("one_feature", "two_feature"):
         world = task_world(design, task)
-        features_of = FeatureSet(world.scene, design.learned_features)
         plan = world.opening().trajectory
-
-        def features(q, _features=features_of):  # a waypoint's own values (the start is skipped)
-            return _features.evaluate(np.vstack([q, q]))
-
-        for share in SHARES:
-            q = TrackingReference(plan).at(share * design.planner.horizon)[0]
-            kin = hand_kinematics(world.scene, q[None, :])
-            jacobian = np.vstack([kin.linear[0], kin.angular[0]])
-            cup_axis = hand_pose(world.scene, q)[1] @ world.scene.cup_axis
-            gradient = _gradient(features, q)
-            wrenches = _wrenches(kin.linear[0], kin.angular[0], cup_axis,
-                                 1.0 / np.asarray(PANDA_STIFFNESS))
-            for push, wrench in wrenches.items():
-                rows.append(("Panda", task, share, _tilt(cup_axis), push,
-                             _update(jacobian, gradient, wrench, **study)))
+        poses = [(task, share, TrackingReference(plan).at(share * design.planner.horizon)[0])
+                 for share in SHARES]
+        rows += _rows("Panda", PandaArm(world.scene, design.learned_features), poses,
+                      1.0 / np.asarray(PANDA_STIFFNESS), study)
     return rows
 
 

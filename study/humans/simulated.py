@@ -200,7 +200,7 @@ def _tilt(axis: np.ndarray) -> float:
     return math.acos(min(1.0, max(-1.0, float(axis[2]))))
 
 
-def _cancelling(rows: np.ndarray, other: np.ndarray, compliance: np.ndarray,
+def cancelling_wrench(rows: np.ndarray, other: np.ndarray, compliance: np.ndarray,
                 push: np.ndarray) -> np.ndarray:
     """(3,) the part of a wrench along ``rows`` (the hand Jacobian's 3 rows of one kind,
     (3, dof)) that cancels the hand motion of that kind which ``push`` along ``other`` would
@@ -397,7 +397,7 @@ class SimulatedHuman:
         if self.params.grip == 0 or not np.any(force):
             return np.zeros(3)
         linear, angular = self.hand_jacobian(state) if jacobian is None else jacobian
-        return -self.params.grip * _cancelling(angular, linear, self._compliance, force)
+        return -self.params.grip * cancelling_wrench(angular, linear, self._compliance, force)
 
     def grip_force(self, torque: np.ndarray, state: ArmState, *,
                    jacobian: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
@@ -411,7 +411,7 @@ class SimulatedHuman:
         if self.params.grip == 0 or not np.any(torque):
             return np.zeros(3)
         linear, angular = self.hand_jacobian(state) if jacobian is None else jacobian
-        return -self.params.grip * _cancelling(linear, angular, self._compliance, torque)
+        return -self.params.grip * cancelling_wrench(linear, angular, self._compliance, torque)
 
     def wrong_on(self, plan: Trajectory) -> tuple[str, ...]:
         """The aspects whose error exceeds its margin somewhere along ``plan`` (the

@@ -57,43 +57,18 @@ def _check(script, features, q, jacobian, study):
 
 
 def test_the_panda_update_is_the_exact_one_to_first_order():
-    from study.robot.features import FeatureSet, hand_kinematics
     from study.robot.scene import load_scene
 
     script, study = _script(), _study()
     scene = load_scene("panda")
-    features = FeatureSet(scene, ("cup", "table"))
+    arm = script.PandaArm(scene, ("cup", "table"))
     q = np.array(scene.home) + np.array([0.1, 0.2, 0.0, -0.2, 0.3, 0.6, 0.0])  # cup tilted
-
-    def per_waypoint(w):
-        return features.evaluate(np.vstack([w, w]))
-
-    kin = hand_kinematics(scene, q[None, :])
-    _check(script, per_waypoint, q, np.vstack([kin.linear[0], kin.angular[0]]), study)
+    _check(script, arm.features, q, arm.jacobian(q), study)
 
 
 @pytest.mark.skipif(not AUTHORS.is_dir(), reason="the authors' recorded study is not here")
 def test_the_jaco_update_is_the_exact_one_to_first_order():
-    import tomllib
-
-    import pinocchio as pin
-
-    from study.importers.iact_control.kinematics import JacoModel, waypoint_features
-
     script, study = _script(), _study()
-    table = tomllib.loads((ROOT / "protocol" / "hri2018-jaco.toml").read_text())
-    model = table["robot"]["model"]
-    robot = JacoModel.from_urdf((AUTHORS / model["urdf"]).read_text(),
-                                joint_names=tuple(model["joint_names"]),
-                                end_effector_frame=model["end_effector_frame"])
-    q = np.array(table["tasks"]["one_feature"]["start"])
-
-    def per_waypoint(w):
-        cup, height = waypoint_features(robot, w[None, :])
-        return np.array([cup[0], height[0]])
-
-    columns = [robot.model.joints[robot.model.getJointId(n)].idx_v for n in model["joint_names"]]
-    jacobian = pin.computeFrameJacobian(robot.model, robot.model.createData(),
-                                        robot.pin_configuration(q), robot.frame_id,
-                                        pin.LOCAL_WORLD_ALIGNED)[:, columns]
-    _check(script, per_waypoint, q, jacobian, study)
+    arm = script.JacoArm(AUTHORS)
+    q = np.array(arm.protocol["tasks"]["one_feature"]["start"])
+    _check(script, arm.features, q, arm.jacobian(q), study)
