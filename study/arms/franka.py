@@ -28,7 +28,7 @@ from study.arms.base import (
 from study.arms.control import PANDA_DAMPING, PANDA_STIFFNESS
 from study.arms.observer import MomentumObserver, estimate_wrench
 from study.arms.watchdog import Watchdog
-from study.robot.scene import Scene, to_pin_q
+from study.robot.scene import Scene, cup_in_link, to_pin_q
 
 DOF = 7
 CONTROL_PERIOD = 1e-3  # s; the Franka sends a state and expects a command every ms
@@ -42,9 +42,9 @@ FR3_Q_LOWER = (-2.9007, -1.8361, -2.9007, -3.0770, -2.8763, 0.4398, -3.0508)
 FR3_Q_UPPER = (2.9007, 1.8361, 2.9007, -0.1169, 2.8763, 4.6216, 3.0508)
 MAX_TORQUE_RATE = 1000.0  # N m/s, libfranka's kMaxTorqueRate; faster changes are rejected
 GRAVITY = (0.0, 0.0, -9.81)  # m/s^2 in the base frame, for libfranka's gravity model
-# The scene's hand frame is the cup frame: the Panda/FR3 TCP (franky-sim's and libfranka's
-# O_T_EE with the default F_T_EE) turned by pi about x (the cup hangs below the hand).
-EE_TO_CUP = np.diag([1.0, -1.0, -1.0])
+# The scene's hand frame is the cup frame; libfranka's and franky-sim's O_T_EE (the default
+# F_T_EE) is the TCP, which has the orientation of the URDF's panda_hand link.
+EE_LINK = "panda_hand"
 SWITCH_INTERVAL = 5e-4  # s, see FrankaArm.__init__
 
 
@@ -193,6 +193,7 @@ class FrankaArm:
         self.config = config or FrankaConfig()
         self._scene = scene
         self._kin_data = scene.pin_model.createData()
+        self._ee_to_cup = cup_in_link(scene, EE_LINK).rotation
         self._dynamics = dynamics if dynamics is not None else fr3_dynamics_model()
         if self._dynamics.nv != DOF:
             raise ValueError(f"the dynamics model has {self._dynamics.nv} joints, need 7")
@@ -360,7 +361,7 @@ class FrankaArm:
             if self._last_o_t_ee is None or self._state is None:
                 raise RuntimeError("no state received from the Franka yet")
             o_t_ee, state = self._last_o_t_ee.copy(), self._state
-        return state, o_t_ee[:3, 3], o_t_ee[:3, :3] @ EE_TO_CUP
+        return state, o_t_ee[:3, 3], o_t_ee[:3, :3] @ self._ee_to_cup
 
     def __enter__(self) -> FrankaArm:
         return self

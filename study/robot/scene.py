@@ -11,8 +11,9 @@ Conventions (shared by features, planner, control and the MuJoCo backend):
   (cos, sin), so its configuration has ``pin_model.nq`` >= dof entries: convert with
   ``to_pin_q`` / ``from_pin_q``. Velocities and torques have dof entries everywhere.
 - the hand frame is the cup frame: origin at the grasp point between the fingertips, its
-  z-axis (``cup_axis``) along the cup's axis, pointing out of the cup's opening. The cup is
-  held from above (a top grasp), so the cup is upright when the gripper points down.
+  z-axis (``cup_axis``) along the cup's axis, pointing out of the cup's opening. The Panda
+  holds the cup from the side (its axis across the approach direction), so the cup is
+  upright when the gripper points sideways and the last joint tilts it.
 - ``table_spheres``: spheres covering the collision geometry of every body that can reach
   the table (forearm, wrist, hand, fingers, cup), each fixed in a Pinocchio joint frame; the
   planner keeps them above the table top (``TableSpheres``).
@@ -74,15 +75,20 @@ _PANDA = _RobotSpec(
     urdf="panda_description/urdf/panda.urdf",
     mesh_dir="panda_description/meshes/collision",
     cup_parent="panda_hand",
-    # hand_tcp is 0.1034 m along the hand's z (between the fingertips); the cup hangs below
-    # it along the approach direction, so the cup axis is the hand's -z.
+    # hand_tcp is 0.1034 m along the hand's z (between the fingertips). The cup is held from
+    # the side, like the study's JACO2 held it: its axis is the hand's x, across the
+    # approach direction and the fingers' closing direction (y). So the cup is upright when
+    # the gripper points sideways, and the last joint (about the approach direction) turns
+    # the cup's axis, as the JACO2's last joint did (the authors' cup axis is the x axis of
+    # its last link): a twist of the hand rights the cup, and a push on the hand loads that
+    # joint only with a torque about the approach direction.
     cup_xyz=(0.0, 0.0, 0.1034),
-    cup_rpy=(np.pi, 0.0, 0.0),
+    cup_rpy=(0.0, np.pi / 2, 0.0),
     # fingers open 4 cm each: they hold the 8 cm cup
     fixed_joints={"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04},
     armature=0.1,
     damping=1.0,
-    home=(0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785398),
+    home=(-0.243, -0.008, -0.261, -2.291, 1.276, 1.25, -1.545),  # hand at (0.45, 0, 0.4)
     table_bodies_from="panda_link4",  # the elbow and everything after it
 )
 
@@ -247,6 +253,14 @@ def hand_pose(scene: Scene, q: np.ndarray, pin_data: pin.Data | None = None):
 
 # ----------------------------------------------------------------------------------------
 # building
+
+
+def cup_in_link(scene: Scene, link: str) -> pin.SE3:
+    """Placement of the hand (cup) frame in the frame of ``link`` (a link of the hand the
+    cup is fixed to, e.g. "panda_hand"): a constant, read from the Pinocchio model at home."""
+    data = scene.pin_model.createData()
+    pin.framesForwardKinematics(scene.pin_model, data, to_pin_q(scene, scene.home))
+    return data.oMf[scene.pin_model.getFrameId(link)].actInv(data.oMf[scene.hand_frame])
 
 
 def robots_dir() -> Path:

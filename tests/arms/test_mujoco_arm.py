@@ -50,7 +50,9 @@ def test_holds_still_under_gravity_without_commands(scene):
 def test_tracks_an_impedance_set_point(scene):
     arm = MuJoCoArm(scene)
     command = _hold(scene)
-    target = np.array(scene.home) + np.array([0.2, -0.1, 0.1, 0.15, 0.0, -0.1, 0.2])
+    # a step the stiff tracking follows within 90% of the speed limits (0.15 rad on the
+    # elbow peaks at 1.98 rad/s from home, over its 1.96: the arm stops itself)
+    target = np.array(scene.home) + np.array([0.2, -0.1, 0.1, 0.1, 0.0, -0.1, 0.2])
     command = ImpedanceCommand(target, command.dq_des, command.stiffness, command.damping,
                                command.feedforward)
     for _ in range(3000):

@@ -16,6 +16,7 @@ from study.humans.simulated import (
     make_simulated_human,
     parameters_for_kind,
 )
+from study.robot.poses import solve_ik
 from study.robot.scene import hand_pose, load_scene
 from study.robot.types import Trajectory
 
@@ -36,13 +37,10 @@ def _still(scene, q, duration=5.0):
     return Trajectory(waypoints=np.array([q, q]), times=np.array([0.0, duration]))
 
 
-def _lowered_home(scene):
-    """home with the shoulder and elbow bent so the hand is lower, cup still upright."""
-    q = np.array(scene.home)
-    q[1] += 0.25
-    q[3] += 0.1
-    q[5] += 0.15
-    return q
+def _lowered_home(scene, drop=0.1):
+    """The arm near home with the hand ``drop`` m lower, cup still upright."""
+    position, _ = hand_pose(scene, np.array(scene.home))
+    return solve_ik(scene, position - [0.0, 0.0, drop])
 
 
 def _drive(human, scene, q, seconds, t0=0.0):
@@ -141,7 +139,7 @@ def _tilted_lowered(scene):
     """The arm of ``_lowered_home`` raised back to home height with the cup tilted: height
     and tilt both wrong against a desired ``_lowered_home``."""
     q = np.array(scene.home)
-    q[5] += 0.6  # wrist pitch: cup tilted about 34 degrees
+    q[6] += 0.6  # the last joint: cup tilted by 0.6 rad (34 degrees)
     return q
 
 
@@ -153,7 +151,8 @@ def _person(scene, desired, **changes):
 def test_sequential_person_pushes_only_the_most_salient_aspect_until_it_is_fixed(scene):
     desired = _still(scene, _lowered_home(scene))
     tilted = _tilted_lowered(scene)
-    person = _person(scene, desired, attention="sequential", tilt_margin=0.05)
+    # grip 0: they do not hold the hand in place while turning the cup (no holding force)
+    person = _person(scene, desired, attention="sequential", tilt_margin=0.05, grip=0.0)
     wrenches = _drive(person, scene, tilted, 0.5)
     pushing = wrenches[np.any(wrenches != 0, axis=1)]
     assert len(pushing) > 0
@@ -397,8 +396,7 @@ def test_push_errors_grow_with_the_push_and_a_push_does_not_overshoot(scene):
     for t in np.arange(0.0, 0.5, 1e-3):
         person.act(t, state, plan)
     assert person.pushing
-    below = np.array(scene.home)
-    below[1] += 0.5  # the hand now lower than they want
+    below = _lowered_home(scene, drop=0.2)  # the hand now lower than they want
     for t in np.arange(0.5, 1.0, 1e-3):
         if person.act(t, _state(scene, below, t), plan)[2] > 0 or not person.pushing:
             break

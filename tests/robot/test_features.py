@@ -123,15 +123,19 @@ def test_values_by_hand():
     assert values[1] == pytest.approx(sum(heights) - 2 * scene.table_height)
     axes = [hand_pose(scene, q)[1] @ scene.cup_axis for q in waypoints[1:]]
     assert values[2] == pytest.approx(sum(a[0] ** 2 + a[1] ** 2 for a in axes))  # upright-ish
-    # upright at home: no cup cost; turning joint 7 (about the vertical) keeps it upright
-    still = np.stack([scene.home, scene.home, scene.home + np.eye(7)[6]])
-    assert Feature(scene, "cup").evaluate(still) == pytest.approx(0.0, abs=1e-12)
+    # home is upright to its 1 mrad rounding; turning joint 1 (about the vertical) keeps
+    # the tilt, so the cost is twice home's
+    home_axis = hand_pose(scene, scene.home)[1] @ scene.cup_axis
+    assert home_axis[0] ** 2 + home_axis[1] ** 2 < 1e-5
+    still = np.stack([scene.home, scene.home, scene.home + np.eye(7)[0]])
+    assert Feature(scene, "cup").evaluate(still) == pytest.approx(
+        2 * (home_axis[0] ** 2 + home_axis[1] ** 2), abs=1e-12)
 
 
 @pytest.mark.parametrize("robot", ["panda", "jaco"])
 def test_cup_feature_is_sin_squared_tilt_up_to_horizontal_then_saturates(robot):
     scene = SCENES[robot]
-    joint = 5 if robot == "panda" else 4  # a wrist joint about a horizontal axis at home
+    joint = 6 if robot == "panda" else 4  # a wrist joint about a horizontal axis at home
     cup = Feature(scene, "cup")
     values, tilts = [], []
     for turn in np.linspace(0.0, np.pi, 13):
@@ -158,17 +162,17 @@ def test_cup_gradient_and_hessian_are_continuous_through_the_horizon():
     scene = SCENES["panda"]
     cup = FeatureSet(scene, ("cup",))
     horizontal = scene.home.copy()
-    horizontal[5] += np.pi / 2 - np.arccos(
+    horizontal[6] += np.pi / 2 - np.arccos(
         np.clip((hand_pose(scene, scene.home)[1] @ scene.cup_axis)[2], -1, 1)
     )
     for _ in range(30):  # Newton on the tilt: put the axis exactly on the horizon
         waypoints = np.stack([scene.home, horizontal])
         kin = cup.kinematics(waypoints)
-        az, slope = kin.axis[1, 2], kin.axis_jacobian()[1, 2, 5]
-        horizontal[5] -= az / slope
+        az, slope = kin.axis[1, 2], kin.axis_jacobian()[1, 2, 6]
+        horizontal[6] -= az / slope
     assert abs(hand_pose(scene, horizontal)[1][:, 2] @ scene.cup_axis) < 1e-12
     step = np.zeros(scene.dof)
-    step[5] = 1e-4
+    step[6] = 1e-4
     below = cup.gradient(np.stack([scene.home, horizontal + step]))[0, 1]
     above = cup.gradient(np.stack([scene.home, horizontal - step]))[0, 1]
     assert np.abs(below).max() < 1e-3 and np.abs(above).max() < 1e-3

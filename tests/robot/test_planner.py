@@ -131,17 +131,28 @@ def test_implicit_jacobian_matches_replanning_and_a_refined_reference(task):
 
 
 def test_implicit_jacobian_without_the_solver_cache_and_at_active_joint_limits():
-    # tighten joint 2's upper limit below where the unconstrained plan goes
+    # tighten a limit of the joint whose unconstrained plan leaves the range of its two ends
+    # furthest (above the higher end or below the lower), to short of where the plan goes
     free_plan = _planner("one_feature").plan(np.array([0.2, 0.9]))
-    peak = free_plan.trajectory.waypoints[:, 1].max()
-    upper = PANDA.q_upper.copy()
-    upper[1] = peak - 0.05
-    assert TASKS["one_feature"].start[1] < upper[1] and TASKS["one_feature"].goal[1] < upper[1]
-    scene = dataclasses.replace(PANDA, q_upper=upper)
+    waypoints = free_plan.trajectory.waypoints
+    ends = waypoints[[0, -1]]
+    beyond = np.vstack([waypoints.max(axis=0) - ends.max(axis=0),
+                        ends.min(axis=0) - waypoints.min(axis=0)])  # rise, dip
+    side, joint = np.unravel_index(np.argmax(beyond), beyond.shape)
+    assert beyond[side, joint] > 0.06
+    lower, upper = PANDA.q_lower.copy(), PANDA.q_upper.copy()
+    if side == 0:
+        upper[joint] = limit = waypoints[:, joint].max() - 0.05
+    else:
+        lower[joint] = limit = waypoints[:, joint].min() + 0.05
+    task = TASKS["one_feature"]
+    assert np.all((lower <= task.start) & (task.start <= upper))
+    assert np.all((lower <= task.goal) & (task.goal <= upper))
+    scene = dataclasses.replace(PANDA, q_lower=lower, q_upper=upper)
     planner = _planner("one_feature", scene=scene)
     plan = planner.plan(np.array([0.2, 0.9]))
     assert plan.converged
-    assert np.sum(np.isclose(plan.trajectory.waypoints[:, 1], upper[1])) >= 1
+    assert np.sum(np.isclose(plan.trajectory.waypoints[:, joint], limit)) >= 1
     reference = _central_jacobian(planner, plan)
     implicit = planner.feature_jacobian(plan, reuse_solver_hessian=False)
     np.testing.assert_allclose(implicit, reference, atol=1e-5 * np.abs(reference).max())

@@ -2,11 +2,11 @@
 simulated study of the default protocol should reproduce at least 9 of the paper's 12
 findings and the real study's DotFinal cell means within 0.2 (``phri scorecard``).
 
-The committed population does not yet: over seeds 1-5 it reproduces 7-10 findings (7, 10,
-10, 10, 10) and its task-2 one-at-a-time DotFinal cell is 0.31-0.44 below the real one
-(README, "Simulated participants against real ones", which traces it to how our arm
-responds to a cup correction); on this test's seed 101 it reproduces 7, with that cell at
-1.56 against 1.94 and the task-1 one-at-a-time cell at 0.71 against 0.97. The test is a
+The committed population does not yet: over seeds 1-5 it reproduces 9-11 findings (11, 11,
+11, 11, 9) and its task-2 all-at-once DotFinal cell ranges from 0.91 to 1.58 against the
+real 1.40, within 0.2 in 2 of the 5 seeds (README, "Simulated participants against real
+ones": on our arm a downward push on task 2 also unteaches the cup). On this test's seed
+101 it reproduces 11, with that cell at 1.04. The test is a
 strict xfail so that it fails loudly once a model passes and the marker must go."""
 
 from __future__ import annotations
