@@ -172,17 +172,20 @@ def simulated_person(world: TaskWorld, kind: str, *, participant_rng: np.random.
     protocol's, ``StudyDesign.population``; None: the default people) with the participant's
     Generator (the same on all their trials), their trial-to-trial variation and
     moment-to-moment noise from the trial's; they want the arm on the task's ideal
-    trajectory, were told the condition's ``strategy`` (paper 4.6) and feel the arm's
-    tracking stiffness."""
+    trajectory, were told the condition's ``strategy`` (paper 4.6: whether it learns one
+    aspect per push, ``updates_one_feature``) and feel the arm's tracking stiffness."""
     from study.arms.control import TrackingGains
     from study.humans.population import simulated_person as draw_person
+    from study.robot.learner_factory import updates_one_feature
 
     design = world.design
     gains = TrackingGains.for_robot(design.robot.name, world.scene.dof,
                                     np.asarray(design.safety.max_joint_torque, dtype=float))
     return draw_person(kind, world.scene, world.ideal.trajectory,
                        participant_rng=participant_rng, trial_rng=trial_rng,
-                       population=population, strategy=strategy, stiffness=gains.stiffness)
+                       population=population, stiffness=gains.stiffness,
+                       told_one_aspect=strategy is not None and updates_one_feature(
+                           strategy, design.learner_config()))
 
 
 def check_human_kind(kind: str) -> str:

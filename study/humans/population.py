@@ -285,15 +285,15 @@ def participant_rng(seed: int, participant: int) -> np.random.Generator:
 
 def simulated_person(kind: str, scene: Scene, desired: Trajectory, *,
                      participant_rng: np.random.Generator, trial_rng: np.random.Generator,
-                     population: PopulationModel | None = None, strategy: str | None = None,
+                     population: PopulationModel | None = None, told_one_aspect: bool = False,
                      stiffness: np.ndarray | None = None) -> SimulatedHuman:
     """The simulated participant of one trial, wanting the arm on ``desired``: who they are
     (drawn from ``population``, default ``PopulationModel()``, with the participant's
     Generator, so the same person on every trial), how this trial varies for them (onset and
     teaching time) and the moment-to-moment noise of their pushes (the trial's Generator).
     ``kind`` "noisy" is the population as drawn; "optimal" and "biased" put that preset's
-    noise and coupling on the drawn person. ``strategy``: the learning strategy they were
-    told about (``PersonParameters.told``; None: not told); ``stiffness``: (dof,) the arm's
+    noise and coupling on the drawn person. ``told_one_aspect``: their instructions say the
+    robot learns one aspect per push (``PersonParameters.told``); ``stiffness``: (dof,) the arm's
     joint stiffness, which their grip works against (``SimulatedHuman``)."""
     from study.humans.base import SIMULATED_KINDS
     from study.humans.simulated import SimulatedHuman, parameters_for_kind
@@ -304,7 +304,7 @@ def simulated_person(kind: str, scene: Scene, desired: Trajectory, *,
     model = PopulationModel() if population is None else population
     person = model.draw(participant_rng)
     jitter_rng, behaviour_rng = trial_rng.spawn(2)
-    person = model.for_trial(person, jitter_rng).told(strategy)
+    person = model.for_trial(person, jitter_rng).told(told_one_aspect)
     if kind != "noisy":
         person = parameters_for_kind(kind, base=person)
     return SimulatedHuman(scene, desired, person, rng=behaviour_rng, kind=kind,

@@ -54,8 +54,6 @@ _NONNEGATIVE = ("force_gain", "torque_gain", "max_force", "max_torque", "noise_f
                 "noise_torque", "bias", "reaction_delay", "horizontal_weight", "onset",
                 "pause", "lookahead", "perception_delay", "ramp_time")
 _SHARES = ("undo", "grip", "isolation")  # in [0, 1]
-# strategies whose learner updates one feature per push (study.robot.learners.STRATEGIES)
-ONE_AT_A_TIME_STRATEGIES = ("one_at_a_time", "one_at_a_time_exact")
 _POSITIVE = ("position_margin", "tilt_margin", "noise_correlation_time", "decision_period",
              "push_duration", "bout_shape")
 
@@ -161,12 +159,13 @@ class PersonParameters:
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"PersonParameters.{name} must be in [0, 1], got {value}")
 
-    def told(self, strategy: str | None) -> PersonParameters:
-        """This person in a condition whose learning strategy they were told (paper 4.6):
-        told that the robot learns one aspect per push (``ONE_AT_A_TIME_STRATEGIES``), they
-        push more cleanly: grip + isolation (1 - grip), couplings x (1 - isolation); any
-        other strategy (or None) leaves them as they are."""
-        if strategy not in ONE_AT_A_TIME_STRATEGIES or self.isolation == 0:
+    def told(self, one_aspect: bool) -> PersonParameters:
+        """This person in a condition whose instructions (paper 4.6) say that the robot
+        learns one aspect per push (``one_aspect``; for a strategy,
+        ``study.robot.learner_factory.updates_one_feature``): they push more cleanly, grip
+        + isolation (1 - grip), couplings x (1 - isolation); otherwise (all-at-once, or a
+        learner that moves every weight) they push as they are."""
+        if not one_aspect or self.isolation == 0:
             return self
         keep = 1.0 - self.isolation
         return replace(self, grip=self.grip + self.isolation * (1.0 - self.grip),

@@ -320,13 +320,32 @@ def test_a_push_ramps_up_until_the_robot_yields_then_holds(scene):
     assert grown == pytest.approx(held[-1]) and grown > at[0.6]
 
 
-def test_told_one_at_a_time_they_grip_more_and_couple_less():
+def test_told_one_aspect_per_push_they_grip_more_and_couple_less():
     person = PersonParameters(grip=0.2, bias=0.04, tilt_coupling=2.0, isolation=0.5)
-    told = person.told("one_at_a_time")
+    told = person.told(True)
     assert told.grip == pytest.approx(0.2 + 0.5 * 0.8)
     assert told.bias == pytest.approx(0.02) and told.tilt_coupling == pytest.approx(1.0)
-    assert person.told("all_at_once") == person == person.told(None)
-    assert person.told("one_at_a_time_exact") == told
+    assert person.told(False) == person
+    assert PersonParameters(grip=0.2, bias=0.04).told(True) == PersonParameters(grip=0.2,
+                                                                              bias=0.04)
+
+
+@pytest.mark.parametrize(("strategy", "min_belief", "one_aspect"), [
+    ("all_at_once", 0.5, False), ("one_at_a_time", 0.5, True),
+    ("one_at_a_time_exact", 0.5, True), ("filtered", 0.5, True), ("confidence", 0.5, False),
+    ("bayesian", 0.5, True), ("bayesian", 0.9, True), ("bayesian", 0.3, False)])
+def test_who_is_told_the_robot_learns_one_aspect_per_push(strategy, min_belief, one_aspect):
+    # the learners that move at most one weight per push, whose instructions say so; the
+    # Bayesian one only when a weight needs a belief of at least 1/2 to move
+    from study.robot.learner_factory import updates_one_feature
+    from study.robot.learner_parameters import BayesianParameters
+    from study.robot.learners import LearnerConfig
+
+    config = LearnerConfig.uniform(("cup", "table"), step_size=1.0, ranges=np.ones(2),
+                                   bayesian=BayesianParameters(min_belief=min_belief))
+    assert updates_one_feature(strategy, config) is one_aspect
+    with pytest.raises(ValueError, match="unknown learning strategy 'sideways'"):
+        updates_one_feature("sideways", config)
 
 
 GRIP_STIFFNESS = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])  # N m / rad
