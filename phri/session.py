@@ -7,12 +7,11 @@ import argparse
 import contextlib
 import signal
 import sys
-import threading
-from collections.abc import Iterator
 from pathlib import Path
 
 from phri import UsageError, with_examples
 from study.design import load_design
+from study.interrupts import Terminated, sigterm_as_interrupt
 from study.recording.sessions import SessionStore
 from study.runner import SessionStopped, respondent_rng, run_session
 
@@ -132,30 +131,6 @@ def _backends(args: argparse.Namespace, design, resources: contextlib.ExitStack)
     return backends
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the main thread is, so that it ends a session as Ctrl-C does:
-    the trial recorded as aborted in a finished file, the arm stopped, resume printed."""
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """Turn the first SIGTERM into ``Terminated``; further ones are ignored while the
-    session cleans up (closing the trial file, stopping the arm), which they would cut."""
-
-    def handler(signum: int, frame: object) -> None:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        raise Terminated("SIGTERM: the session was asked to stop")
-
-    if threading.current_thread() is not threading.main_thread():
-        yield  # only the main thread may set handlers (the command called from a thread)
-        return
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def _run(args: argparse.Namespace, design, store: SessionStore, session, backends) -> int:
     from study.console import ExperimenterConsole
 
@@ -205,7 +180,7 @@ def run_resume(args: argparse.Namespace) -> int:
 
 def _run_new(args: argparse.Namespace) -> int:
     design = load_design(args.protocol)  # a bad protocol: refused before anything is made
-    with _sigterm_as_interrupt(), contextlib.ExitStack() as resources:
+    with sigterm_as_interrupt(), contextlib.ExitStack() as resources:
         # bad --arm / --human, no robot: refused before anything is made
         backends = _backends(args, design, resources)
         store = SessionStore(Path(args.sessions))
@@ -219,7 +194,7 @@ def _run_resume(args: argparse.Namespace) -> int:
     session = store.open(args.participant)
     # Before the protocol, the viewer or the robot connection: a session another process
     # runs is refused while nothing has been opened or changed.
-    with _sigterm_as_interrupt(), session.locked():
+    with sigterm_as_interrupt(), session.locked():
         protocol = args.protocol or session.manifest["protocol"]["source"]
         if not Path(protocol).exists():
             raise UsageError(f"the session's protocol {protocol} is not there; pass --protocol")

@@ -10,6 +10,7 @@ import time
 from phri import with_examples
 from study.cluster import ClusterUnavailable
 from study.design import load_design
+from study.interrupts import Terminated, sigterm_as_interrupt
 from study.runner import SessionStopped
 from study.simulated_studies import simulate_study
 
@@ -48,9 +49,15 @@ def run(args: argparse.Namespace) -> int:
     participants = design.participants if args.participants is None else args.participants
     start = time.perf_counter()
     try:
-        out = simulate_study(design, participants=participants, out=args.out, seed=args.seed,
-                             jobs=args.jobs, progress=not args.no_progress, human=args.human,
-                             max_attempts=args.max_attempts, scheduler=args.scheduler)
+        with sigterm_as_interrupt():  # killed, it stops its workers and can be resumed
+            out = simulate_study(design, participants=participants, out=args.out,
+                                 seed=args.seed, jobs=args.jobs,
+                                 progress=not args.no_progress, human=args.human,
+                                 max_attempts=args.max_attempts, scheduler=args.scheduler)
+    except Terminated:
+        print(f"phri simulate: stopped by SIGTERM; the trials running were recorded as "
+              f"aborted. Run the same command again to resume {args.out}.", file=sys.stderr)
+        return 143
     except SessionStopped as error:
         print(f"phri simulate: stopped: {error}", file=sys.stderr)
         return 3

@@ -5,12 +5,16 @@ this process or in worker processes, recorded exactly like a real study.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import multiprocessing
+import os
+import signal
 from pathlib import Path
 from typing import Any
 
 from study.assembly import make_backends, simulated_kind
 from study.design import StudyDesign, load_design
+from study.interrupts import Terminated
 from study.recording.sessions import SessionStore
 from study.runner import (
     SessionStopped,
@@ -90,23 +94,44 @@ def _run_pool(design: StudyDesign, *, participants: int, out: Path, seed: int, j
     context = multiprocessing.get_context("spawn")
     with context.Manager() as manager:
         queue = manager.Queue()
+        before = set(multiprocessing.active_children())  # the manager's process
         with concurrent.futures.ProcessPoolExecutor(max_workers=jobs,
                                                     mp_context=context) as pool:
             futures = [pool.submit(simulate_participant, design.source, str(out), index, seed,
                                    human=human, progress_queue=queue,
                                    max_attempts=max_attempts, sha256=design.sha256)
                        for index in range(participants)]
-            pending = set(futures)
-            while pending:
-                finished, pending = concurrent.futures.wait(pending, timeout=0.2)
-                while not queue.empty():
-                    queue.get()
-                    bar.advance(task)
-                for future in finished:
-                    if future.exception() is not None:
-                        for other in pending:
-                            other.cancel()
-                        raise future.exception()  # a worker's error, here
+            workers = set(multiprocessing.active_children()) - before
+            try:
+                pending = set(futures)
+                while pending:
+                    finished, pending = concurrent.futures.wait(pending, timeout=0.2)
+                    while not queue.empty():
+                        queue.get()
+                        bar.advance(task)
+                    for future in finished:
+                        if future.exception() is not None:
+                            raise future.exception()  # a worker's error, here
+            except BaseException as error:
+                # A worker's error, Ctrl-C or SIGTERM (``study.interrupts``): no new participant
+                # starts, and each worker is interrupted as by Ctrl-C (its trial is closed and
+                # recorded as aborted, its session can be resumed), then waited for on
+                # leaving the pool, so that none is left running and writing on its own. A
+                # Ctrl-C at the terminal has reached the workers already: a second one could
+                # cut their clean-up.
+                for future in futures:
+                    future.cancel()
+                if not isinstance(error, KeyboardInterrupt) or isinstance(error, Terminated):
+                    _interrupt(workers)
+                raise
+
+
+def _interrupt(processes: set[Any]) -> None:
+    """SIGINT to each process still alive (a worker already gone is skipped)."""
+    for process in processes:
+        if process.is_alive() and process.pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(process.pid, signal.SIGINT)
 
 
 def _run_on_cluster(design: StudyDesign, *, participants: int, out: Path, seed: int,

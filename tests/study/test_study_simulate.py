@@ -91,3 +91,63 @@ def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path, short_design)
     numbers = {name: _numbers(out) for name, out in runs.items()}
     assert numbers["a"] == numbers["b"]
     assert numbers["a"] != numbers["c"]
+
+
+def _children(pid: int) -> set[int]:
+    """Processes whose parent is ``pid`` (Linux /proc)."""
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue  # gone meanwhile
+        if int(fields[1]) == pid:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_a_terminated_parallel_study_leaves_no_worker_and_resumes(tmp_path):
+    # `kill` on `phri simulate --jobs 2`: its workers stop too (before, they went on
+    # writing into the study on their own), every trial file is finished as complete or
+    # aborted, and the same command afterwards completes the study.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    protocol, out = _short_protocol(tmp_path), tmp_path / "study"
+    command = [str(Path(sys.executable).with_name("phri")), "simulate", "--protocol",
+               str(protocol), "--participants", "3", "--seed", "5", "--jobs", "2",
+               "--out", str(out), "--no-progress"]
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    run = subprocess.Popen(command, env=env, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    workers: set[int] = set()
+    while not list(out.glob("sub-*/*.mcap")) and time.monotonic() < deadline:
+        workers |= _children(run.pid)
+        time.sleep(0.05)
+    assert run.poll() is None, "the study ended before a trial was recorded"
+    workers |= _children(run.pid)
+    run.send_signal(signal.SIGTERM)
+    _, stderr = run.communicate(timeout=300)
+    assert run.returncode == 143 and "resume" in stderr
+    time.sleep(1.0)
+    assert workers and not [pid for pid in workers if _alive(pid)]
+    statuses = [a["status"] for manifest in out.glob("sub-*/session.json")
+                for t in json.loads(manifest.read_text())["trials"] for a in t["attempts"]]
+    # the running trials were interrupted (not left to finish), and closed as aborted
+    assert set(statuses) <= {"complete", "aborted"} and "aborted" in statuses, statuses
+    subprocess.run(command, env=env, check=True, capture_output=True, timeout=600)
+    rows = read_tsv(out / "participants.tsv")
+    assert sorted((r["participant_id"], r["status"]) for r in rows) == [
+        ("P01", "complete"), ("P02", "complete"), ("P03", "complete")]
