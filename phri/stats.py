@@ -21,6 +21,7 @@ from analysis.tables import KEY_COLUMNS, StudyTables, study_tables, write_tables
 from phri import with_examples
 from study.outputs import staged_outputs
 from study.questionnaire.items import Questionnaire, load_questionnaire
+from study.recording.delimited import read_delimited
 
 LIKERT_KEYS = ("participant", "strategy", "task")
 _MISSING = {"", "na", "nan", "n/a", "null", "none"}
@@ -29,12 +30,7 @@ _MISSING = {"", "na", "nan", "n/a", "null", "none"}
 def _read_raw(path: Path) -> pd.DataFrame:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
-    try:
-        frame = pd.read_csv(
-            path, dtype=str, keep_default_na=False, skipinitialspace=True, encoding="utf-8-sig"
-        )
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
-        raise ValueError(f"{path}: not a readable CSV file: {error}") from None
+    frame = read_delimited(path, encoding="utf-8-sig", skipinitialspace=True)
     frame.columns = [str(c).strip() for c in frame.columns]
     return frame
 

@@ -274,35 +274,37 @@ def _run_attempt(design: StudyDesign, session: Session, slot: TrialSlot,
     seed = trial_seed(session.entropy, session.participant_index, slot.index,
                       session.next_attempt(slot.index))
     attempt, path = session.start_attempt(slot, seed=seed)
-    ctx = TrialContext(design=design, participant_id=session.participant_id,
-                       participant_index=session.participant_index, entropy=session.entropy,
-                       slot=slot, attempt=attempt, seed=seed)
-    task = ctx.task
-    info = TrialInfo(
-        participant=session.participant_id, task=slot.condition.task,
-        strategy=slot.condition.strategy, trial=slot.index, seed=seed,
-        protocol_sha256=design.sha256, feature_names=design.learned_features,
-        joint_names=backends.joint_names, theta0=task.theta0, theta_star=task.theta_star,
-        sample_period=backends.sample_period,
-        condition=slot.condition.name, familiarisation=slot.kind == "familiarisation",
-        extra={"attempt": str(attempt), "position": str(slot.position), "k": str(slot.k),
-               "protocol": design.name},
-    )
-    tap = OutcomeTap(theta0=task.theta0, theta_star=task.theta_star,
-                     feature_names=design.learned_features)
-    label = f"{slot.index:02d} {slot.condition} #{slot.k} (attempt {attempt})"
-    console.begin_trial(label, feature_names=design.learned_features, theta0=task.theta0)
+    tap: OutcomeTap | None = None
     status = "aborted"
-    try:
+    try:  # from the moment the manifest says "running": an interrupt anywhere is recorded
+        ctx = TrialContext(design=design, participant_id=session.participant_id,
+                           participant_index=session.participant_index,
+                           entropy=session.entropy, slot=slot, attempt=attempt, seed=seed)
+        task = ctx.task
+        info = TrialInfo(
+            participant=session.participant_id, task=slot.condition.task,
+            strategy=slot.condition.strategy, trial=slot.index, seed=seed,
+            protocol_sha256=design.sha256, feature_names=design.learned_features,
+            joint_names=backends.joint_names, theta0=task.theta0, theta_star=task.theta_star,
+            sample_period=backends.sample_period,
+            condition=slot.condition.name, familiarisation=slot.kind == "familiarisation",
+            extra={"attempt": str(attempt), "position": str(slot.position), "k": str(slot.k),
+                   "protocol": design.name},
+        )
+        tap = OutcomeTap(theta0=task.theta0, theta_star=task.theta_star,
+                         feature_names=design.learned_features)
+        label = f"{slot.index:02d} {slot.condition} #{slot.k} (attempt {attempt})"
+        console.begin_trial(label, feature_names=design.learned_features, theta0=task.theta0)
         with backends.make_recorder(path, info) as recorder:
             sink = TeeSink(recorder, tap, console)
             backends.run_trial(ctx, sink, console.should_abort)
         status = tap.status or "aborted"
     except BaseException as error:
-        # The recorder has closed the file as aborted; the manifest says so, then the error
-        # (a bug, Ctrl-C) propagates and the session can be resumed.
+        # The recorder has closed the file as aborted (if it had opened one); the manifest
+        # says so, then the error (a bug, Ctrl-C) propagates and the session can be resumed.
         with contextlib.suppress(Exception):
-            session.finish_attempt(slot.index, status="aborted", summary=tap.summary(),
+            session.finish_attempt(slot.index, status="aborted",
+                                   summary=None if tap is None else tap.summary(),
                                    detail=f"{type(error).__name__}: {error}")
             console.end_trial("aborted", counts_as_done=False)
         raise

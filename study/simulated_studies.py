@@ -5,16 +5,13 @@ this process or in worker processes, recorded exactly like a real study.
 from __future__ import annotations
 
 import concurrent.futures
-import contextlib
 import multiprocessing
-import os
-import signal
 from pathlib import Path
 from typing import Any
 
 from study.assembly import make_backends, simulated_kind
+from study.console import QuietConsole
 from study.design import StudyDesign, load_design
-from study.interrupts import Terminated
 from study.recording.sessions import SessionStore
 from study.runner import (
     SessionStopped,
@@ -30,11 +27,15 @@ def participant_id(index: int) -> str:
 def simulate_participant(protocol: str | StudyDesign, out: str, index: int, seed: int, *,
                          human: str = "simulated:noisy", progress_queue: Any = None,
                          max_attempts: int = 5, sha256: str | None = None,
-                         trials: Any = None) -> dict[str, object]:
+                         trials: Any = None, stop: Any = None) -> dict[str, object]:
     """One simulated participant's whole session (a worker process's job). An existing,
     unfinished session of the same study and seed is resumed; a finished one is kept.
     ``trials``: a ``study.cluster.TrialTasks`` that runs the trials on a cluster (this
-    process then replays and writes them); None runs them here."""
+    process then replays and writes them); None runs them here. ``stop``: an Event; once
+    it is set no session starts, and a running one aborts its trial and raises
+    ``StudyStopped`` (``_StopConsole``)."""
+    if stop is not None and stop.is_set():
+        return {"participant": participant_id(index), "trials_run": 0, "complete": False}
     design = protocol if isinstance(protocol, StudyDesign) else load_design(protocol)
     if sha256 is not None and design.sha256 != sha256:
         raise ValueError(f"{protocol}: changed while the study was being simulated "
@@ -72,7 +73,8 @@ def simulate_participant(protocol: str | StudyDesign, out: str, index: int, seed
     try:
         outcome = run_session(design, session, backends=backends,
                               respondent=respondent, store=store, on_trial_done=done,
-                              max_attempts=max_attempts)
+                              max_attempts=max_attempts,
+                              console=None if stop is None else _StopConsole(stop))
     except SessionStopped as error:
         raise SessionStopped(f"participant {pid}: {error}") from None
     return {"participant": pid, "trials_run": outcome.trials_run, "complete": outcome.complete}
@@ -93,15 +95,13 @@ def _run_pool(design: StudyDesign, *, participants: int, out: Path, seed: int, j
     # Workers are spawned, not forked: the parent may hold threads (rich's live display).
     context = multiprocessing.get_context("spawn")
     with context.Manager() as manager:
-        queue = manager.Queue()
-        before = set(multiprocessing.active_children())  # the manager's process
+        queue, stop = manager.Queue(), manager.Event()
         with concurrent.futures.ProcessPoolExecutor(max_workers=jobs,
                                                     mp_context=context) as pool:
             futures = [pool.submit(simulate_participant, design.source, str(out), index, seed,
                                    human=human, progress_queue=queue,
-                                   max_attempts=max_attempts, sha256=design.sha256)
+                                   max_attempts=max_attempts, sha256=design.sha256, stop=stop)
                        for index in range(participants)]
-            workers = set(multiprocessing.active_children()) - before
             try:
                 pending = set(futures)
                 while pending:
@@ -112,26 +112,35 @@ def _run_pool(design: StudyDesign, *, participants: int, out: Path, seed: int, j
                     for future in finished:
                         if future.exception() is not None:
                             raise future.exception()  # a worker's error, here
-            except BaseException as error:
-                # A worker's error, Ctrl-C or SIGTERM (``study.interrupts``): no new participant
-                # starts, and each worker is interrupted as by Ctrl-C (its trial is closed and
-                # recorded as aborted, its session can be resumed), then waited for on
-                # leaving the pool, so that none is left running and writing on its own. A
-                # Ctrl-C at the terminal has reached the workers already: a second one could
-                # cut their clean-up.
+            except BaseException:
+                # A worker's error, Ctrl-C or SIGTERM (``study.interrupts``): every worker
+                # aborts its running trial at its next check (recorded as aborted, the
+                # session resumable) and starts no other participant; leaving the pool
+                # waits for them, so that none goes on writing into the study on its own.
+                stop.set()
                 for future in futures:
                     future.cancel()
-                if not isinstance(error, KeyboardInterrupt) or isinstance(error, Terminated):
-                    _interrupt(workers)
                 raise
 
 
-def _interrupt(processes: set[Any]) -> None:
-    """SIGINT to each process still alive (a worker already gone is skipped)."""
-    for process in processes:
-        if process.is_alive() and process.pid is not None:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(process.pid, signal.SIGINT)
+class StudyStopped(Exception):
+    """The simulated study was stopped while this participant's session ran (their last
+    trial is recorded as aborted; the session can be resumed)."""
+
+
+class _StopConsole(QuietConsole):
+    """A worker's console: the trial loop aborts the running trial once ``stop`` (an Event
+    of the parent's) is set, and the session ends once that attempt is recorded."""
+
+    def __init__(self, stop: Any) -> None:
+        self._stop = stop
+
+    def should_abort(self) -> bool:  # polled at the update rate (10 Hz)
+        return self._stop.is_set()
+
+    def end_trial(self, status: str, *, counts_as_done: bool) -> None:
+        if self._stop.is_set():
+            raise StudyStopped("the study was stopped")
 
 
 def _run_on_cluster(design: StudyDesign, *, participants: int, out: Path, seed: int,

@@ -241,11 +241,30 @@ def _abort_reason(metadata: dict[str, dict[str, str]], events: pd.DataFrame) -> 
     return reason
 
 
+def _check_sizes(path: Path, topic: str, messages: list[tuple[int, object]],
+                 fields: dict[str, int]) -> None:
+    """Every message of ``topic`` has ``fields[name]`` values in each named array (one per
+    feature or joint of the trial's metadata): a message of another length is refused
+    rather than padded or cut into the table's columns."""
+    for ns, message in messages:
+        for name, size in fields.items():
+            got = len(getattr(message, name))
+            if got != size:
+                raise ValueError(f"{path}: a {topic} message at log time {ns} has {got} "
+                                 f"values in {name}, expected {size}")
+
+
 def _series(wanted: set[str], decoded: dict[str, list[tuple[int, object]]], info: TrialInfo,
             start_ns: int, finished: bool, path: Path) -> dict[str, object]:
     """The time series requested in ``wanted`` as frames (see ``TrialRecording``)."""
     features, joints = info.feature_names, info.joint_names
     frames: dict[str, object] = {}
+    sizes = {TOPIC_THETA: {"data": len(features)}, TOPIC_TAU_EXT: {"effort": len(joints)},
+             TOPIC_TAU_THRESHOLDED: {"effort": len(joints)},
+             TOPIC_JOINT_STATES: dict.fromkeys(("position", "velocity", "effort"),
+                                               len(joints))}
+    for topic, fields in sizes.items():
+        _check_sizes(path, topic, decoded.get(topic, []), fields)
     if "theta" in wanted:
         frames["theta"] = pd.DataFrame(
             [(_seconds(ns, start_ns), *m.data) for ns, m in decoded[TOPIC_THETA]],

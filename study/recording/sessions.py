@@ -25,6 +25,7 @@ from study import __version__
 from study.conditions import Condition
 from study.design import StudyDesign
 from study.questionnaire.items import Questionnaire
+from study.recording.delimited import read_delimited
 from study.recording.format import (
     STATUS_COMPLETE,
     STATUS_IMPORTED,
@@ -628,11 +629,7 @@ def read_answers(folder: Path) -> pd.DataFrame:
     path = Path(folder) / ANSWERS_NAME
     if not path.exists():
         return pd.DataFrame(columns=["participant", "strategy", "task"])
-    try:
-        raw = pd.read_csv(path, sep="\t", dtype=str, keep_default_na=False, index_col=False)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
-        message = str(error).strip().removeprefix("Error tokenizing data. C error: ")
-        raise ValueError(f"{path}: not a readable TSV file: {message}") from None
+    raw = read_delimited(path, sep="\t", kind="TSV")
     missing = {"participant_id", "strategy", "task", "item", "response"} - set(raw.columns)
     if missing:
         raise ValueError(f"{path}: missing column(s) {sorted(missing)}")

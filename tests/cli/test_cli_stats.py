@@ -124,6 +124,21 @@ def test_non_numeric_measure_names_line_and_column(tmp_path, capsys, objective):
     assert f"{path}: line 8, column PathLength: non-numeric value '1,5'" in err
 
 
+@pytest.mark.parametrize("line", [2, 9])
+def test_a_row_longer_than_the_header_is_refused_with_its_line(tmp_path, capsys, objective,
+                                                                line):
+    # on the first data row pandas would read the extra field as an index column (every
+    # value shifted one column left); on a later one it stops with the line
+    path = write(tmp_path / "o.csv", objective)
+    rows = path.read_text().splitlines()
+    rows[line - 1] += ",12"
+    path.write_text("\n".join(rows) + "\n")
+    err = error_of(capsys, "--trials", path, "--out", tmp_path / "x")
+    assert f"{path}: " in err and (f"line {line} has more fields than the header" in err
+                                    or f"fields in line {line}, saw 8" in err)
+    assert not (tmp_path / "x").exists()
+
+
 def test_text_column_is_skipped_with_warning(tmp_path, capsys, objective):
     path = write(tmp_path / "o.csv", objective.assign(notes="fine"))
     assert run("--trials", path, "--out", tmp_path / "x") == 0

@@ -196,6 +196,30 @@ def test_an_unmutated_rewrite_reads_as_the_original(recorded, tmp_path):
     assert recording.status == "complete" and len(recording.log.thetas) > 0
 
 
+def test_a_joint_state_of_the_wrong_width_is_refused(recorded, tmp_path):
+    # a well-formed JointState with 6 positions in a 7-joint trial: refused with its topic
+    # and log time, not padded with NaN into the table (what pandas does, and deprecates)
+    from study.recording.cdr import encode_joint_state
+    from study.recording.format import TOPIC_JOINT_STATES
+
+    _, records, _ = recorded
+    channel = next(r.id for r in records
+                   if isinstance(r, Channel) and r.topic == TOPIC_JOINT_STATES)
+    k = next(i for i, r in enumerate(records)
+             if isinstance(r, Message) and r.channel_id == channel)
+    message = records[k]
+    names = [f"j{i}" for i in range(7)]
+    bad = encode_joint_state(message.log_time, "", names, [0.0] * 6, [0.0] * 7, [0.0] * 7)
+    path = tmp_path / "narrow.mcap"
+    _write_records(path, [*records[:k], Message(
+        channel_id=channel, sequence=message.sequence, log_time=message.log_time,
+        publish_time=message.publish_time, data=bad), *records[k + 1:]])
+    with pytest.raises(ValueError, match=f"{path}: a {TOPIC_JOINT_STATES} message at log "
+                                         f"time {message.log_time} has 6 values in "
+                                         "position, expected 7"):
+        read_recording(path, series=ALL_SERIES)
+
+
 @FAST
 @given(data=st.data())
 def test_mutated_recording_records(recorded, tmp_path_factory, data):

@@ -117,8 +117,9 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 def test_a_terminated_parallel_study_leaves_no_worker_and_resumes(tmp_path):
     # `kill` on `phri simulate --jobs 2`: its workers stop too (before, they went on
-    # writing into the study on their own), every trial file is finished as complete or
-    # aborted, and the same command afterwards completes the study.
+    # writing into the study on their own, and a worker took the next participant), every
+    # trial file is finished as complete or aborted, and the same command afterwards
+    # completes the study.
     import os
     import signal
     import subprocess
@@ -143,10 +144,14 @@ def test_a_terminated_parallel_study_leaves_no_worker_and_resumes(tmp_path):
     assert run.returncode == 143 and "resume" in stderr
     time.sleep(1.0)
     assert workers and not [pid for pid in workers if _alive(pid)]
-    statuses = [a["status"] for manifest in out.glob("sub-*/session.json")
-                for t in json.loads(manifest.read_text())["trials"] for a in t["attempts"]]
-    # the running trials were interrupted (not left to finish), and closed as aborted
-    assert set(statuses) <= {"complete", "aborted"} and "aborted" in statuses, statuses
+    attempts = {manifest.parent.name: [a["status"] for t in json.loads(
+        manifest.read_text())["trials"] for a in t["attempts"]]
+        for manifest in out.glob("sub-*/session.json")}
+    statuses = [status for each in attempts.values() for status in each]
+    # the running trials were stopped (not left to finish) and closed as aborted, and the
+    # third participant, queued for a worker, never started
+    assert set(statuses) <= {"complete", "aborted"} and "aborted" in statuses, attempts
+    assert not attempts.get("sub-P03"), attempts
     subprocess.run(command, env=env, check=True, capture_output=True, timeout=600)
     rows = read_tsv(out / "participants.tsv")
     assert sorted((r["participant_id"], r["status"]) for r in rows) == [
