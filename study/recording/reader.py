@@ -259,19 +259,16 @@ def _series(wanted: set[str], decoded: dict[str, list[tuple[int, object]]], info
     """The time series requested in ``wanted`` as frames (see ``TrialRecording``)."""
     features, joints = info.feature_names, info.joint_names
     frames: dict[str, object] = {}
-    sizes = {TOPIC_THETA: {"data": len(features)}, TOPIC_TAU_EXT: {"effort": len(joints)},
-             TOPIC_TAU_THRESHOLDED: {"effort": len(joints)},
-             TOPIC_JOINT_STATES: dict.fromkeys(("position", "velocity", "effort"),
-                                               len(joints))}
-    for topic, fields in sizes.items():
-        _check_sizes(path, topic, decoded.get(topic, []), fields)
     if "theta" in wanted:
+        _check_sizes(path, TOPIC_THETA, decoded[TOPIC_THETA], {"data": len(features)})
         frames["theta"] = pd.DataFrame(
             [(_seconds(ns, start_ns), *m.data) for ns, m in decoded[TOPIC_THETA]],
             columns=["t", *features])
     if "interaction" in wanted:
         wrench, ext = decoded[TOPIC_WRENCH], decoded[TOPIC_TAU_EXT]
         tau_thr = decoded[TOPIC_TAU_THRESHOLDED]
+        for topic, messages in ((TOPIC_TAU_EXT, ext), (TOPIC_TAU_THRESHOLDED, tau_thr)):
+            _check_sizes(path, topic, messages, {"effort": len(joints)})
         counts = (len(wrench), len(ext), len(tau_thr))
         if finished and len(set(counts)) > 1:
             raise ValueError(f"{path}: interaction topics have different sample counts "
@@ -285,6 +282,8 @@ def _series(wanted: set[str], decoded: dict[str, list[tuple[int, object]]], info
             "t", *_WRENCH_COLUMNS, *(f"tau_ext_{j}" for j in joints),
             *(f"tau_thresholded_{j}" for j in joints)])
     if "joint_states" in wanted:
+        _check_sizes(path, TOPIC_JOINT_STATES, decoded[TOPIC_JOINT_STATES],
+                     dict.fromkeys(("position", "velocity", "effort"), len(joints)))
         frames["joint_states"] = pd.DataFrame(
             [(_seconds(ns, start_ns), *m.position, *m.velocity, *m.effort)
              for ns, m in decoded[TOPIC_JOINT_STATES]],

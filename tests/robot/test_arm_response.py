@@ -3,7 +3,6 @@ holds that pose, the exact update (the deformation of paper Eq. 3, the features 
 deformed waypoints, Eq. 7) must agree with it to first order, on our Panda and, when the
 authors' recorded study is at ../shared/data, on their JACO2."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -15,14 +14,6 @@ from study.robot.types import Trajectory
 
 ROOT = Path(__file__).resolve().parents[2]
 AUTHORS = ROOT.parent / "shared" / "data" / "iact_control"
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("arm_response",
-                                                  ROOT / "scripts" / "arm_response.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _study():
@@ -56,10 +47,10 @@ def _check(script, features, q, jacobian, study):
         assert errors[1] < 0.3 * errors[0] + 1e-12
 
 
-def test_the_panda_update_is_the_exact_one_to_first_order():
+def test_the_panda_update_is_the_exact_one_to_first_order(load_script):
     from study.robot.scene import load_scene
 
-    script, study = _script(), _study()
+    script, study = load_script("arm_response"), _study()
     scene = load_scene("panda")
     arm = script.PandaArm(scene, ("cup", "table"))
     q = np.array(scene.home) + np.array([0.1, 0.2, 0.0, -0.2, 0.3, 0.6, 0.0])  # cup tilted
@@ -67,8 +58,8 @@ def test_the_panda_update_is_the_exact_one_to_first_order():
 
 
 @pytest.mark.skipif(not AUTHORS.is_dir(), reason="the authors' recorded study is not here")
-def test_the_jaco_update_is_the_exact_one_to_first_order():
-    script, study = _script(), _study()
+def test_the_jaco_update_is_the_exact_one_to_first_order(load_script):
+    script, study = load_script("arm_response"), _study()
     arm = script.JacoArm(AUTHORS)
     q = np.array(arm.protocol["tasks"]["one_feature"]["start"])
     _check(script, arm.features, q, arm.jacobian(q), study)

@@ -3,7 +3,6 @@ file it is given: a study of another version is refused, and left as it was."""
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -12,14 +11,6 @@ from study.recording.sessions import Session
 
 ROOT = Path(__file__).resolve().parents[2]
 PROTOCOL = ROOT / "protocol" / "hri2018-learners.toml"
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("compare_learners",
-                                                  ROOT / "scripts" / "compare_learners.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _study(folder: Path, sha256s: list[str]) -> None:
@@ -35,8 +26,9 @@ def _study(folder: Path, sha256s: list[str]) -> None:
         session.save()
 
 
-def test_stale_sessions_names_the_participants_run_with_another_protocol(tmp_path):
-    module = _script()
+def test_stale_sessions_names_the_participants_run_with_another_protocol(tmp_path,
+                                                                          load_script):
+    module = load_script("compare_learners")
     current = load_design(PROTOCOL).sha256
     _study(tmp_path / "s", [current, "0" * 64, current])
     stale = module._stale_sessions(tmp_path / "s", current)
@@ -45,8 +37,9 @@ def test_stale_sessions_names_the_participants_run_with_another_protocol(tmp_pat
         str(tmp_path / "s" / f"sub-P0{i}" / "session.json") for i in (1, 3)]
 
 
-def test_a_study_of_another_protocol_version_is_refused_and_kept(tmp_path, monkeypatch, capsys):
-    module = _script()
+def test_a_study_of_another_protocol_version_is_refused_and_kept(tmp_path, monkeypatch,
+                                                                  capsys, load_script):
+    module = load_script("compare_learners")
     monkeypatch.setattr(module, "ROOT", tmp_path)
     sessions = tmp_path / "sessions" / f"{load_design(PROTOCOL).name}-seed7"
     _study(sessions, ["0" * 64])

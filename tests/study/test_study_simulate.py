@@ -4,6 +4,11 @@ recorded numbers as one worker, and another seed gives other numbers."""
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -120,12 +125,6 @@ def test_a_terminated_parallel_study_leaves_no_worker_and_resumes(tmp_path):
     # writing into the study on their own, and a worker took the next participant), every
     # trial file is finished as complete or aborted, and the same command afterwards
     # completes the study.
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
     protocol, out = _short_protocol(tmp_path), tmp_path / "study"
     command = [str(Path(sys.executable).with_name("phri")), "simulate", "--protocol",
                str(protocol), "--participants", "3", "--seed", "5", "--jobs", "2",
