@@ -132,6 +132,8 @@ def provenance(result: CalibrationResult, *, sessions: str, target: Target,
         f"confirm: the best {args.finalists} on {args.confirm_participants} other people.",
         f"Searched: {', '.join(SEARCH_SPACE)}.",
         f"Set, not fitted: {', '.join(f'{k} = {v:g}' for k, v in FIXED.items())}.",
+        "Measured on the recorded interaction times (study.calibration.fit.budget_spreads): "
+        + ", ".join(f"{k} = {v:.3g}" for k, v in target.spreads.items()) + ".",
         f"Fit: {searched}.",
         f"Discrepancy (mean squared standardised difference): {result.discrepancy:.3f} "
         f"confirmed, {result.screen_discrepancy:.3f} in the search.",

@@ -10,6 +10,9 @@ target: how far two groups of real people are apart on the same statistics.
         --population study/humans/populations/hri2018-fitted.toml \
         --fitted sessions/hri2018-p0-5 --held-out sessions/hri2018-p6-8 --participants 6
 
+Two fits are compared on the same simulated people: run it for each with the same
+``--participants`` and ``--stream`` (e.g. ``--participants 24 --stream 8``).
+
 Prints the discrepancy (the mean squared standardised difference that calibration
 minimises) of each comparison, and per cell and statistic the three means.
 """
@@ -55,6 +58,9 @@ def main() -> None:
     parser.add_argument("--fitted", required=True, help="sessions the population was fitted on")
     parser.add_argument("--held-out", required=True, help="sessions it never saw")
     parser.add_argument("--participants", type=int, default=6)
+    parser.add_argument("--stream", type=int, default=CHECK_STREAM,
+                        help=f"seed stream of the simulated people (default {CHECK_STREAM}; "
+                             "0 and 1 are calibration's search and confirmation)")
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
 
@@ -68,7 +74,7 @@ def main() -> None:
     ranges = {task: feature_ranges(args.protocol, task) for task, _ in fitted_target.cells}
     with TrialPool(args.protocol, jobs=args.jobs) as pool:
         simulated = pool(table, trial_jobs(fitted_target.cells, args.participants,
-                                           stream=CHECK_STREAM))
+                                           stream=args.stream))
     recorded = {task: recorded_ranges for task in ranges}
     print(f"simulated vs fitted people:   {discrepancy(fitted_target, simulated, ranges):.3f}")
     print(f"simulated vs held-out people: {discrepancy(held_target, simulated, ranges):.3f}")

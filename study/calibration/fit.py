@@ -18,6 +18,10 @@ Each scored candidate is stored in an SQLite optuna study; a run that stops resu
 it was, and the sampler is re-seeded from (seed, candidate number), so a resumed run
 proposes what an uninterrupted one would have.
 
+Measured rather than searched: how much the pushing budget (``budget_median``, the total
+time a person pushes in a trial) varies from person to person and from trial to trial,
+from the recorded interaction times (``budget_spreads``).
+
 Discrepancy: the mean over cells and statistics of ((simulated mean - recorded mean) /
 recorded sd)^2 (sd floored at ``SD_FLOOR`` of the statistic's scale); a statistic the
 simulation cannot produce (no update at all) counts ``MISSING_PENALTY``.
@@ -31,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from study.calibration.summaries import PATH_TIMES, cell_summaries
+from study.calibration.summaries import PATH_TIMES, cell_summaries, interaction_seconds
 from study.humans.population import PopulationModel, population_from_table
 from study.recording.trial_log import TrialLog
 
@@ -62,6 +66,7 @@ SEARCH_SPACE: dict[str, SearchParameter] = {
     # when they start and for how long, in pushes of what length
     "onset_median": SearchParameter(1.5, 8.0),
     "teaching_median": SearchParameter(4.0, 16.0),
+    "budget_median": SearchParameter(0.5, 10.0, log=True),
     "push_duration_median": SearchParameter(0.3, 6.0, log=True),
     "pause_median": SearchParameter(0.1, 4.0, log=True),
     # what they judge and how late they see it
@@ -127,11 +132,13 @@ def trial_jobs(cells: Iterable[tuple[str, str]], participants: int, *, stream: i
 @dataclass(frozen=True)
 class Target:
     """What the recorded sessions show: per (task, strategy) cell and statistic, the mean
-    and the sd over trials (NaNs left out), and how many trials."""
+    and the sd over trials (NaNs left out), and how many trials; ``spreads``: population
+    parameters measured on them (``budget_spreads``), set in every candidate."""
 
     means: Mapping[tuple[str, str], Mapping[str, float]]
     sds: Mapping[tuple[str, str], Mapping[str, float]]
     counts: Mapping[tuple[str, str], int]
+    spreads: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def cells(self) -> tuple[tuple[str, str], ...]:
@@ -150,6 +157,49 @@ def _nan_stats(values: np.ndarray) -> tuple[float, float]:
     return float(finite.mean()), float(finite.std(ddof=1)) if finite.size > 1 else 0.0
 
 
+def budget_spreads(logs: Sequence[TrialLog]) -> dict[str, float]:
+    """``budget_log_sd`` and ``budget_trial_log_sd``: the person-to-person and
+    trial-to-trial sds of the log interaction time (``interaction_seconds``) of recorded
+    trials, by the method of moments of a one-way random-effects model (persons from
+    ``meta["participant"]``) on the log times less their cell means (a condition's effect
+    is not the budget's). Within: the pooled sd of a person's trials about their own mean;
+    between: sqrt(var of the person means - within^2 x mean(1 / trials)), 0 when negative
+    (on a balanced study the REML estimates of a model with cell effects and a random
+    intercept per person).
+    Trials without interaction are left out; with fewer than two people, or nobody with
+    two trials, the spread that cannot be measured is 0.
+
+    In the recorded study (participants 0-5) these are 0.45 and 0.43, and the interaction
+    time shows no task or strategy effect (a random-intercept model: 2.1 s whether one
+    aspect was wrong or two), which is what a budget, rather than pushing until the
+    robot is right, predicts."""
+    rows = [(str(log.meta.get("participant", "")), (str(log.meta["task"]),
+                                                     str(log.meta["strategy"])),
+             interaction_seconds(log)) for log in logs]
+    rows = [(p, c, math.log(v)) for p, c, v in rows if v > 0]
+    if not rows:
+        return {"budget_log_sd": 0.0, "budget_trial_log_sd": 0.0}
+    cells: dict[tuple[str, str], list[float]] = {}
+    for _, cell, value in rows:
+        cells.setdefault(cell, []).append(value)
+    cell_mean = {cell: float(np.mean(values)) for cell, values in cells.items()}
+    people: dict[str, list[float]] = {}
+    for person, cell, value in rows:
+        people.setdefault(person, []).append(value - cell_mean[cell])
+    repeated = [np.asarray(v) for v in people.values() if len(v) > 1]
+    # the cell means took len(cells) - 1 degrees of freedom from the persons' residuals
+    dof = sum(len(v) - 1 for v in repeated) - (len(cells) - 1 if len(people) > 1 else 0)
+    within = math.sqrt(sum(float(((v - v.mean()) ** 2).sum()) for v in repeated) / dof
+                       ) if dof > 0 else 0.0
+    if len(people) < 2:
+        return {"budget_log_sd": 0.0, "budget_trial_log_sd": within}
+    means = np.array([np.mean(v) for v in people.values()])
+    inverse_size = float(np.mean([1.0 / len(v) for v in people.values()]))
+    between = float(np.var(means, ddof=1)) - within**2 * inverse_size
+    return {"budget_log_sd": math.sqrt(between) if between > 0 else 0.0,
+            "budget_trial_log_sd": within}
+
+
 def make_target(logs: Sequence[TrialLog], ranges: Sequence[float]) -> Target:
     """The ``Target`` of recorded trials whose robot normalised with ``ranges`` (F,)."""
     if not logs:
@@ -161,7 +211,7 @@ def make_target(logs: Sequence[TrialLog], ranges: Sequence[float]) -> Target:
         means[key] = {name: m for name, (m, _) in stats.items()}
         sds[key] = {name: s for name, (_, s) in stats.items()}
         counts[key] = len(cell["updates"])
-    return Target(means=means, sds=sds, counts=counts)
+    return Target(means=means, sds=sds, counts=counts, spreads=budget_spreads(logs))
 
 
 def discrepancy(target: Target, logs: Sequence[TrialLog],
@@ -188,12 +238,14 @@ def discrepancy(target: Target, logs: Sequence[TrialLog],
     return float(np.mean(terms))
 
 
-def candidate_table(values: Mapping[str, float], *,
-                    base: PopulationModel | None = None) -> dict[str, float]:
+def candidate_table(values: Mapping[str, float], *, base: PopulationModel | None = None,
+                    measured: Mapping[str, float] | None = None) -> dict[str, float]:
     """A ``[population]`` table: ``base`` (default ``PopulationModel()``), the ``FIXED``
-    spreads, the searched ``values`` and what is tied to them."""
+    spreads, the ``measured`` ones (``Target.spreads``), the searched ``values`` and what
+    is tied to them."""
     table = (base or PopulationModel()).to_table()
     table.update(FIXED)
+    table.update(measured or {})
     table.update({k: float(v) for k, v in values.items()})
     table["noise_torque_median"] = table["noise_force_median"] * NOISE_TORQUE_PER_FORCE
     table["bias_sd"] = abs(table["bias_mean"]) / 2
@@ -278,7 +330,7 @@ def calibrate(target: Target, simulate: Simulate, ranges: Mapping[str, Sequence[
         study.sampler = _sampler(seed, number)
         trial = study.ask()
         values = _suggest(trial)
-        logs = simulate(candidate_table(values), screen)
+        logs = simulate(candidate_table(values, measured=target.spreads), screen)
         trials_run += len(screen)
         study.tell(trial, discrepancy(target, logs, ranges))
         account(len(screen))
@@ -291,7 +343,7 @@ def calibrate(target: Target, simulate: Simulate, ranges: Mapping[str, Sequence[
     for k, trial in enumerate(best):
         key = f"confirm_discrepancy_{trial.number}"
         if key not in study.user_attrs:
-            logs = simulate(candidate_table(trial.params), confirm)
+            logs = simulate(candidate_table(trial.params, measured=target.spreads), confirm)
             trials_run += len(confirm)
             study.set_user_attr(key, discrepancy(target, logs, ranges))
             account(len(confirm))
@@ -300,7 +352,7 @@ def calibrate(target: Target, simulate: Simulate, ranges: Mapping[str, Sequence[
         if progress is not None:
             progress("confirm", k + 1, len(best))
     number, screen_value, confirm_value, params = min(scored, key=lambda s: (s[2], s[0]))
-    table = candidate_table(params)
+    table = candidate_table(params, measured=target.spreads)
     return CalibrationResult(
         population=population_from_table(table, source="calibration"), values=params,
         discrepancy=confirm_value, screen_discrepancy=screen_value, candidates=len(complete),

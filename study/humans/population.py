@@ -66,6 +66,11 @@ POPULATION_PARAMETERS: dict[str, ParameterInfo] = {
     "teaching_log_sd": ParameterInfo(0.0, 2.0, "its log-sd per person"),
     "trial_log_sd": ParameterInfo(0.0, 2.0,
                                   "log-sd of onset and teaching time from trial to trial"),
+    "budget_median": ParameterInfo(0.01, math.inf,
+                                   "s of pushing in a trial before they stop, whatever is "
+                                   "still wrong (inf: no limit)"),
+    "budget_log_sd": ParameterInfo(0.0, 2.0, "its log-sd per person"),
+    "budget_trial_log_sd": ParameterInfo(0.0, 2.0, "its log-sd from trial to trial"),
     "push_duration_median": ParameterInfo(0.01, math.inf,
                                           "s, mean length of one push (inf: until fixed)"),
     "pause_median": ParameterInfo(0.0, 20.0, "s, mean rest between pushes"),
@@ -129,6 +134,9 @@ class PopulationModel:
     teaching_median: float = math.inf
     teaching_log_sd: float = 0.0
     trial_log_sd: float = 0.0
+    budget_median: float = math.inf
+    budget_log_sd: float = 0.0
+    budget_trial_log_sd: float = 0.0
     push_duration_median: float = math.inf
     pause_median: float = 0.0
     bout_log_sd: float = 0.0
@@ -175,6 +183,7 @@ class PopulationModel:
             * math.exp(self.reaction_delay_log_sd * z[5]),
             onset=onset,
             stop=onset + self.teaching_median * math.exp(self.teaching_log_sd * z[7]),
+            budget=self.budget_median * math.exp(self.budget_log_sd * z[11]),
             push_duration=self.push_duration_median * bout,
             pause=self.pause_median * bout,
             attention="sequential" if u < self.sequential_share else "together",
@@ -193,11 +202,13 @@ class PopulationModel:
     def for_trial(self, person: PersonParameters, rng: np.random.Generator
                   ) -> PersonParameters:
         """``person`` on one trial: onset and teaching time vary from trial to trial by
-        exp(trial_log_sd z) each (two normals from ``rng``)."""
-        z = rng.standard_normal(2)
+        exp(trial_log_sd z) each, the pushing budget by exp(budget_trial_log_sd z) (three
+        normals from ``rng``, the budget's last)."""
+        z = rng.standard_normal(3)
         onset = person.onset * math.exp(self.trial_log_sd * z[0])
         teaching = (person.stop - person.onset) * math.exp(self.trial_log_sd * z[1])
-        return replace(person, onset=onset, stop=onset + teaching)
+        budget = person.budget * math.exp(self.budget_trial_log_sd * z[2])
+        return replace(person, onset=onset, stop=onset + teaching, budget=budget)
 
     def draw_many(self, n: int, rng: np.random.Generator) -> list[PersonParameters]:
         """``n`` participants, in order (participant k's parameters do not depend on n)."""

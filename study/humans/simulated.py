@@ -2,7 +2,9 @@
 trajectory and push its hand (a force and a torque) when it strays (paper Section 3),
 with what the recorded study shows people do (paper Sections 1 and 5, Fig. 1):
 
-- they watch first and teach for a while: no push before ``onset`` or after ``stop`` s;
+- they watch first and teach for a while: no push before ``onset`` or after ``stop`` s,
+  and for at most ``budget`` s of pushing in a trial, whatever is still wrong (the
+  recorded people pushed about 2 s per trial whether one aspect was wrong or two);
 - they judge the robot's plan, not only where the hand is now: what is wrong is the plan's
   error over the next ``lookahead`` s against their own trajectory (the study showed them
   the default and the desired trajectory before each condition, paper 4.6), so they keep
@@ -55,7 +57,8 @@ _NONNEGATIVE = ("force_gain", "torque_gain", "max_force", "max_torque", "noise_f
                 "pause", "lookahead", "perception_delay", "ramp_time")
 _SHARES = ("undo", "grip", "isolation")  # in [0, 1]
 _POSITIVE = ("position_margin", "tilt_margin", "noise_correlation_time", "decision_period",
-             "push_duration", "bout_shape")
+             "push_duration", "bout_shape", "budget")
+_MAY_BE_INFINITE = ("push_duration", "budget")
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,8 @@ class PersonParameters:
     sight); tilt_coupling (N per N m): vertical force that comes with turning the cup
     (positive: the hand is pressed down).
     Timing: onset and stop (s of the trial): no push before onset or after stop;
+    budget (s): how long they push in all in one trial; once it is spent they stop (a
+    push ends, no new one starts) whatever is still wrong (inf: no limit);
     reaction_delay (s): an error has to persist (or be gone) this long before they start
     (or stop) pushing; push_duration (s): mean length of one push (gamma, see bout_shape;
     inf: until the aspect is fixed); pause (s): mean rest between two pushes (gamma);
@@ -123,6 +128,7 @@ class PersonParameters:
     horizontal_weight: float = 0.1
     onset: float = 0.0
     stop: float = math.inf
+    budget: float = math.inf
     push_duration: float = math.inf
     pause: float = 0.0
     attention: str = "together"
@@ -142,7 +148,7 @@ class PersonParameters:
                                  f"{value}")
         for name in _POSITIVE:
             value = getattr(self, name)
-            if math.isnan(value) or value <= 0 or (name != "push_duration"
+            if math.isnan(value) or value <= 0 or (name not in _MAY_BE_INFINITE
                                                    and not math.isfinite(value)):
                 raise ValueError(f"PersonParameters.{name} must be > 0, got {value}")
         if not math.isfinite(self.tilt_coupling):
@@ -223,7 +229,8 @@ class SimulatedHuman:
     hand's position error e (m; mostly its height, see ``horizontal_weight``) and how much
     more the cup is tilted than on their trajectory (rad). Each aspect's salience is its
     error over its margin. Between ``onset`` and ``stop``, once an aspect they attend to
-    is above its margin for ``reaction_delay`` s, they start a push of a drawn length: the
+    is above its margin for ``reaction_delay`` s, they start a push of a drawn length (at
+    most what is left of their ``budget`` of pushing time in the trial): the
     force clip(force_gain e) for the height and the torque clip(torque_gain x excess tilt)
     that turns the cup towards upright for the tilt (only the attended aspect when
     ``attention`` is sequential), plus the couplings and their noise. The push ends when
@@ -269,6 +276,7 @@ class SimulatedHuman:
         self._plan: Trajectory | None = None  # the newest plan passed to act
         self._effort = 0.0  # share of the push's full force reached (ramp_time)
         self._push_start = 0.0  # when the current push started
+        self._pushed = 0.0  # s of pushing in the pushes that ended (budget)
         self._push_plan: Trajectory | None = None  # the plan when the push started
         self._responded_at: float | None = None  # when the robot first replanned in it
         # whether the height error is up (+1) or down (-1) now and at the push's start: a
@@ -460,7 +468,8 @@ class SimulatedHuman:
                 return
             wants_switch = fixed
         else:
-            can_start = p.onset <= t <= p.stop and t >= self._rest_until
+            can_start = (p.onset <= t <= p.stop and t >= self._rest_until
+                         and self._pushed < p.budget)
             wants_switch = can_start and any(s > 1.0 for s in salience.values())
         if not wants_switch:
             self._since = None
@@ -475,7 +484,8 @@ class SimulatedHuman:
             return
         self._attended = self._choose(salience)
         if self._attended:
-            self._push_end = t + max(self._draw_duration(p.push_duration), p.decision_period)
+            length = max(self._draw_duration(p.push_duration), p.decision_period)
+            self._push_end = t + min(length, max(p.budget - self._pushed, p.decision_period))
             self._effort, self._push_start = (0.0 if p.ramp_time > 0 else 1.0), t
             self._push_plan, self._responded_at = self._plan, None
             self._push_sign = self._height_sign
@@ -496,6 +506,7 @@ class SimulatedHuman:
         return self._effort
 
     def _end_push(self, t: float) -> None:
+        self._pushed += t - self._push_start
         self._attended = ()
         self._since = None
         self._rest_until = t + self._draw_duration(self.params.pause)

@@ -41,6 +41,23 @@ def test_the_default_protocol_simulates_the_fitted_people():
                                             .default_rng(0)), FittedRespondent)
 
 
+def test_every_shipped_population_loads_and_says_how_it_was_fitted():
+    from study.humans.population import BUNDLED
+
+    files = sorted(BUNDLED.glob("*.toml"))
+    assert {f.stem for f in files} >= {"hri2018-fitted", "hri2018-fitted-budget"}
+    for path in files:
+        text = path.read_text(encoding="utf-8")
+        assert "phri calibrate" in text and "Rerun:" in text, path
+        load_population(path)
+    # the budget fit has a finite budget, with the spreads measured on participants 0-5
+    budget = load_population(BUNDLED / "hri2018-fitted-budget.toml")
+    assert 0.5 <= budget.budget_median <= 10.0
+    assert (budget.budget_log_sd, budget.budget_trial_log_sd) == pytest.approx((0.449, 0.430),
+                                                                               abs=1e-3)
+    assert load_population(BUNDLED / "hri2018-fitted.toml").budget_median == float("inf")
+
+
 def test_a_copied_protocol_still_finds_the_shipped_population(tmp_path):
     copy = tmp_path / "copy.toml"
     copy.write_text(PROTOCOL.read_text(encoding="utf-8"), encoding="utf-8")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -188,6 +189,39 @@ def test_pushes_come_in_bouts_of_the_drawn_length(scene):
     assert len(starts) >= 5  # the error is never fixed (the arm does not move), yet it rests
     lengths = (ends[: len(starts)] - starts[: len(ends)]) * 1e-3
     assert 0.1 < np.mean(lengths) < 0.6  # exponential with mean 0.3 s (about 10 draws)
+
+
+def test_pushing_stops_for_good_once_the_budget_is_spent(scene):
+    # the error is never fixed (the arm does not move): without a budget they push in bouts
+    # to the end; with 0.7 s of pushing they stop after 0.7 s of it, whatever is still wrong
+    desired = _still(scene, _lowered_home(scene), duration=6.0)
+    unlimited = _person(scene, desired, push_duration=0.3, pause=0.2)
+    limited = _person(scene, desired, push_duration=0.3, pause=0.2, budget=0.7)
+    pushed = {}
+    for name, person in (("unlimited", unlimited), ("limited", limited)):
+        pushing = np.any(_drive(person, scene, np.array(scene.home), 6.0) != 0, axis=1)
+        pushed[name] = (np.count_nonzero(pushing) * 1e-3, np.flatnonzero(pushing).max() * 1e-3)
+    assert pushed["unlimited"][0] > 2.0 and pushed["unlimited"][1] > 5.0
+    # each bout is cut to what is left of the budget (decisions every 10 ms)
+    assert pushed["limited"][0] == pytest.approx(0.7, abs=0.03)
+    assert pushed["limited"][1] < 3.0
+
+
+def test_population_draws_budgets_per_person_and_per_trial():
+    model = PopulationModel(budget_median=2.0, budget_log_sd=0.4, budget_trial_log_sd=0.3)
+    people = model.draw_many(3000, participant_rng(4, 0))
+    logs = np.log([p.budget for p in people])
+    assert np.median(logs) == pytest.approx(np.log(2.0), abs=0.03)
+    assert logs.std() == pytest.approx(0.4, rel=0.06)
+    trials = np.log([model.for_trial(people[0], np.random.default_rng(k)).budget
+                     for k in range(3000)])
+    assert (trials - math.log(people[0].budget)).std() == pytest.approx(0.3, rel=0.06)
+    # the budget takes the 13th normal, unused before: everything else is drawn as it was
+    without = PopulationModel().draw_many(5, participant_rng(4, 0))
+    assert [replace(p, budget=math.inf) for p in
+            PopulationModel(budget_median=2.0, budget_log_sd=0.4).draw_many(
+                5, participant_rng(4, 0))] == without
+    assert math.isinf(without[0].budget)
 
 
 def test_unintended_aspect_is_undone_only_with_probability_undo(scene):
