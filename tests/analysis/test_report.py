@@ -332,6 +332,7 @@ def test_unscored_questionnaire_is_said_and_protocol_option_scores_it(recorded, 
     assert not table1.exists()  # the Table 1 of the earlier run no longer lies around
 
 
+@pytest.mark.slow  # about 30 s; test_figures.py writes every paper figure
 @pytest.mark.filterwarnings("ignore::UserWarning")
 def test_phri_figures_paper_prints_every_figure_of_the_paper(tmp_path, capsys, monkeypatch):
     """The command's wiring, with the scripted recorder standing in for the MuJoCo study

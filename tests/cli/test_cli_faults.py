@@ -229,6 +229,7 @@ class _Links(html.parser.HTMLParser):
                          and value and not value.startswith("#")]
 
 
+@pytest.mark.slow  # about 25 s; test_report.py writes the paper figures too
 def test_figures_paper_with_a_relative_out(tmp_path, monkeypatch, capsys):
     import study.simulated_studies
 

@@ -231,7 +231,7 @@ ORIGINS = {
 }
 
 
-@pytest.mark.parametrize("robot", ["panda", "jaco"])
+@pytest.mark.parametrize("robot", ["panda", pytest.param("jaco", marks=pytest.mark.slow)])
 def test_no_weight_on_the_study_grid_plans_through_the_table(robot):
     import mujoco
     import pinocchio as pin

@@ -305,6 +305,7 @@ class _Tee:
         return call
 
 
+@pytest.mark.slow  # about 50 s on a 2.0 GHz 2-core machine; test_franka.py runs a trial
 @pytest.mark.franka
 def test_a_franka_session_trial_learns_from_the_push(tmp_path, design):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "arms"))

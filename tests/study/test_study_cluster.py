@@ -43,6 +43,7 @@ def _kill_a_busy_worker(client, done: threading.Event, killed: list[str]) -> Non
         time.sleep(0.05)
 
 
+@pytest.mark.slow  # about 35 s on a 2.0 GHz 2-core machine
 def test_a_cluster_study_records_what_a_local_one_records(tmp_path):
     design = load_design(_short_protocol(tmp_path))
     local = simulate_study(design, participants=2, out=tmp_path / "local", seed=3, jobs=1,

@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
 from study.recording.recovery import has_footer, is_complete
@@ -52,6 +53,7 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+@pytest.mark.slow  # about 20 s; test_study_simulate.py resumes a terminated study
 def test_sigkill_mid_trial_then_resume(tmp_path):
     # A shorter study keeps the test short: one trial per condition, 10 s trials.
     protocol = tmp_path / "crash.toml"
