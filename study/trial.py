@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from study.arms.base import ArmBackend, ArmState, StopReason
+from study.arms.base import ArmBackend, ArmCapabilities, ArmState, StopReason, describe_limit
 from study.arms.control import PlanTracker, TrackingGains
 from study.humans.base import Human
 from study.recording.format import STATUS_ABORTED, STATUS_COMPLETE
@@ -296,21 +296,13 @@ def _check_parts(spec: TrialSpec, caps: Any, initial_plan: Plan | None,
                          f"is {theta}")
 
 
-def limit_detail(state: ArmState, caps: Any) -> str:
-    """The limit a stopped arm's state tripped, with the measured and the limit value, e.g.
-    ``force_limit: hand force 1e+05 N > 60 N``."""
-    reason = state.stop_reason
-    if reason == StopReason.FORCE_LIMIT:
-        force = float(np.linalg.norm(state.ee_wrench[:3]))
-        return f"{reason}: hand force {force:.6g} N > {caps.force_limit:.6g} N"
-    if reason == StopReason.VELOCITY_LIMIT:
-        ratio = np.abs(state.dq) / np.asarray(caps.velocity_limits, dtype=float)
-        j = int(np.argmax(ratio))
-        return (f"{reason}: joint {j + 1} speed {abs(float(state.dq[j])):.6g} rad/s > "
-                f"{float(caps.velocity_limits[j]):.6g} rad/s")
-    if reason == StopReason.WATCHDOG:
-        return f"{reason}: no command for {caps.watchdog_timeout:.6g} s"
-    return str(reason)
+def limit_detail(state: ArmState, caps: ArmCapabilities) -> str:
+    """The limit a stopped arm's state tripped, with the measured and the limit value:
+    the backend's own account when it gives one (it saw the sample that tripped), else
+    computed from this state (:func:`study.arms.base.describe_limit`)."""
+    if state.stop_detail:
+        return state.stop_detail
+    return describe_limit(state.stop_reason, dq=state.dq, wrench=state.ee_wrench, caps=caps)
 
 
 class _TrialLoop:

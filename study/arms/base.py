@@ -48,6 +48,10 @@ class ArmState:
     ee_wrench: np.ndarray
     stopped: bool = False
     stop_reason: StopReason | None = None
+    stop_detail: str = ""
+    """What tripped the stop, with the value measured in the sample that tripped it (a
+    backend whose loop runs apart from the caller's, like the Franka's, has moved on by the
+    time the caller reads a stopped state); empty when the backend does not say."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,24 @@ class ArmCapabilities:
     has_impedance_control: bool
     has_native_external_torque: bool
     watchdog_timeout: float
+
+
+def describe_limit(reason: StopReason | None, *, dq: np.ndarray, wrench: np.ndarray,
+                   caps: ArmCapabilities) -> str:
+    """The limit a stop tripped, with the measured and the limit value, e.g.
+    ``force_limit: hand force 1e+05 N > 60 N``, from the sample's joint speeds ``dq``
+    (dof,) and hand ``wrench`` (6,)."""
+    if reason == StopReason.FORCE_LIMIT:
+        force = float(np.linalg.norm(wrench[:3]))
+        return f"{reason}: hand force {force:.6g} N > {caps.force_limit:.6g} N"
+    if reason == StopReason.VELOCITY_LIMIT:
+        ratio = np.abs(dq) / np.asarray(caps.velocity_limits, dtype=float)
+        j = int(np.argmax(ratio))
+        return (f"{reason}: joint {j + 1} speed {abs(float(dq[j])):.6g} rad/s > "
+                f"{float(caps.velocity_limits[j]):.6g} rad/s")
+    if reason == StopReason.WATCHDOG:
+        return f"{reason}: no command for {caps.watchdog_timeout:.6g} s"
+    return str(reason)
 
 
 @dataclass(frozen=True)

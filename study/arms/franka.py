@@ -24,6 +24,7 @@ from study.arms.base import (
     ArmState,
     ImpedanceCommand,
     StopReason,
+    describe_limit,
 )
 from study.arms.control import PANDA_DAMPING, PANDA_STIFFNESS
 from study.arms.observer import MomentumObserver, estimate_wrench
@@ -215,6 +216,7 @@ class FrankaArm:
         self._want_active = False
         self._stop_request: StopReason | None = None
         self._stopped: StopReason | None = None
+        self._stop_detail = ""  # the fault's detail while stopped: the tripping sample's values
         self._faults: list[Fault] = []
         self._closing = False
         self._thread: threading.Thread | None = None
@@ -313,10 +315,11 @@ class FrankaArm:
         with self._lock:
             if self._mode is _Mode.DISCONNECTED:
                 raise ConnectionError(f"the Franka at {self.config.robot_ip} is unreachable")
-            self._stopped = None
+            self._stopped, self._stop_detail = None, ""
             self._stop_request = None
             if self._state is not None:
-                self._state = dataclasses.replace(self._state, stopped=False, stop_reason=None)
+                self._state = dataclasses.replace(self._state, stopped=False, stop_reason=None,
+                                                  stop_detail="")
             self._watchdog.reset()
             q = self._state.q.copy() if self._state is not None else np.zeros(DOF)
             self._command = _Command("hold", q_hold=np.clip(q, self._q_lower, self._q_upper))
@@ -523,6 +526,9 @@ class FrankaArm:
             # the same state again (the first readOnce after start_torque_control repeats
             # the last read_once): nothing new to observe or publish
             return t, (q, dq)
+        # After a stalled cycle (a loaded machine, franky-sim's real-time clock) dt is the
+        # whole gap; the observer holds its estimate over a gap it cannot integrate
+        # (MAX_GAIN_STEP) rather than trip the force limit on a diverging one.
         tau_ext = self._observer.update(q, dq, tau_j, max(dt, CONTROL_PERIOD))
         wrench = self._publish(state, t, tau_ext)
         if active:
@@ -537,7 +543,8 @@ class FrankaArm:
                 with self._lock:
                     if self._stopped is None:
                         self._stop_request = reason
-                        self._mark_stopped(reason, _limit_detail(reason, dq, wrench))
+                        self._mark_stopped(reason, describe_limit(
+                            reason, dq=dq, wrench=wrench, caps=self.capabilities))
         return t, (q, dq)
 
     def _publish(self, state: object, t: float, tau_ext: np.ndarray) -> np.ndarray:
@@ -563,6 +570,7 @@ class FrankaArm:
                 ee_wrench=wrench,
                 stopped=self._stopped is not None,
                 stop_reason=self._stopped,
+                stop_detail=self._stop_detail,
             )
             self._samples += 1
             self._new_sample.notify_all()
@@ -587,21 +595,15 @@ class FrankaArm:
     def _mark_stopped(self, reason: StopReason, detail: str) -> None:
         """Caller holds the lock."""
         if self._stopped is None or reason is StopReason.CONNECTION_LOST:
+            # the state's account starts with the reason, as describe_limit's do
             self._stopped = reason
+            self._stop_detail = (detail if not detail or detail.startswith(f"{reason}:")
+                                 else f"{reason}: {detail}")
             now = self._state.time if self._state is not None else 0.0
             self._faults.append(Fault(time=now, reason=reason, detail=detail))
             if self._state is not None:
-                self._state = dataclasses.replace(self._state, stopped=True,
-                                                  stop_reason=reason)
-
-
-def _limit_detail(reason: StopReason, dq: np.ndarray, wrench: np.ndarray) -> str:
-    if reason is StopReason.VELOCITY_LIMIT:
-        joint = int(np.argmax(np.abs(dq)))
-        return f"joint {joint + 1} at {dq[joint]:.3f} rad/s"
-    if reason is StopReason.FORCE_LIMIT:
-        return f"hand force {np.linalg.norm(wrench[:3]):.1f} N"
-    return "no command within the watchdog timeout"
+                self._state = dataclasses.replace(self._state, stopped=True, stop_reason=reason,
+                                                  stop_detail=self._stop_detail)
 
 
 def _checked(value: np.ndarray, name: str) -> np.ndarray:

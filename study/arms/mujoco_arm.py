@@ -20,7 +20,13 @@ import mujoco
 import numpy as np
 
 from study.arms import kernels
-from study.arms.base import ArmCapabilities, ArmState, ImpedanceCommand, StopReason
+from study.arms.base import (
+    ArmCapabilities,
+    ArmState,
+    ImpedanceCommand,
+    StopReason,
+    describe_limit,
+)
 from study.arms.control import ControlLimits, PlanTracker, TrackingGains, fast_constructor
 from study.arms.watchdog import Watchdog
 from study.robot.scene import Scene
@@ -151,6 +157,7 @@ class MuJoCoArm:
         mujoco.mj_forward(self._model, data)
         self._stopped = False
         self._stop_reason: StopReason | None = None
+        self._stop_detail = ""
         self._torque_command: np.ndarray | None = None
         self._impedance_command: ImpedanceCommand | None = None
         self._held_set_point = None
@@ -233,6 +240,8 @@ class MuJoCoArm:
             return
         self._stopped = True
         self._stop_reason = StopReason(reason)
+        self._stop_detail = describe_limit(self._stop_reason, dq=self._state.dq,
+                                           wrench=self._state.ee_wrench, caps=self.capabilities)
         self._hold_target[:] = self._qpos
         self._state = self._restate()
 
@@ -240,6 +249,7 @@ class MuJoCoArm:
         """Clear a stop: the arm holds where it is until the next command."""
         self._stopped = False
         self._stop_reason = None
+        self._stop_detail = ""
         self._torque_command = None
         self._impedance_command = None
         self._held_set_point = None
@@ -280,6 +290,9 @@ class MuJoCoArm:
             self._stopped = True
             self._stop_reason = tripped
             self._hold_target[:] = self._qpos
+            self._state = self._make_state(state)
+            self._note_trip()
+            return self._state
         self._state = self._make_state(state)
         return self._state
 
@@ -336,7 +349,11 @@ class MuJoCoArm:
             self._stopped = True
             self._stop_reason = _LIMIT_TRIPPED[code]
             self._hold_target[:] = self._qpos
-        self._state = state_now = self._make_state(state, now)
+            self._state = self._make_state(state, now)
+            self._note_trip()
+        else:
+            self._state = self._make_state(state, now)
+        state_now = self._state
         return TrackedCycles(state_now, int(result[0]), float(result[1]),
                              code == kernels.GOAL_REACHED)
 
@@ -392,7 +409,14 @@ class MuJoCoArm:
             time=float(self._data.time if time is None else time), q=q, dq=dq,
             tau_measured=tau, tau_ext=tau_ext, ee_position=position,
             ee_rotation=rotation.reshape(3, 3), ee_wrench=wrench, stopped=self._stopped,
-            stop_reason=self._stop_reason)
+            stop_reason=self._stop_reason, stop_detail=self._stop_detail)
+
+    def _note_trip(self) -> None:
+        """The limit the current state just tripped, kept for every later stopped state."""
+        state = self._state
+        self._stop_detail = describe_limit(self._stop_reason, dq=state.dq,
+                                           wrench=state.ee_wrench, caps=self.capabilities)
+        self._state = self._restate()
 
     def _restate(self) -> ArmState:
         """The current state with the current stop flags (after stop / recover)."""
@@ -400,4 +424,5 @@ class MuJoCoArm:
         return _arm_state(time=old.time, q=old.q, dq=old.dq, tau_measured=old.tau_measured,
                           tau_ext=old.tau_ext, ee_position=old.ee_position,
                           ee_rotation=old.ee_rotation, ee_wrench=old.ee_wrench,
-                          stopped=self._stopped, stop_reason=self._stop_reason)
+                          stopped=self._stopped, stop_reason=self._stop_reason,
+                          stop_detail=self._stop_detail)

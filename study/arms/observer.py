@@ -10,6 +10,10 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+MAX_GAIN_STEP = 0.5
+"""Largest K dt integrated as a sample: the residual's step factor 1 - K dt stays in
+[0.5, 1), a monotone first-order response (10 ms at K = 50, ten control periods)."""
+
 
 class MomentumObserver:
     """Generalised-momentum observer (De Luca et al. 2003) on a Pinocchio model.
@@ -22,6 +26,13 @@ class MomentumObserver:
     is the model's viscous joint damping (``model.damping``), the known part of friction,
     so it is not mistaken for a push. The object keeps the integral as its only state (the
     Pinocchio data is scratch space); call :meth:`reset` when the arm (re)starts.
+
+    The rectangle rule feeds the residual back with factor (1 - K dt) per sample, so a
+    sample gap with K dt >= 2 (40 ms at K = 50: a stalled real-time loop) would make the
+    estimate grow without bound, and one with K dt near 1 overshoots. A gap with
+    K dt > ``MAX_GAIN_STEP`` is held instead: the estimate keeps its last value (nothing was
+    seen in between) and the integral restarts under it, so the next samples go on from
+    there at the normal bandwidth. :attr:`held_gaps` counts them.
 
     model: Pinocchio model; q arguments are Pinocchio configurations (nq,) (for arms with
     continuous joints convert with ``study.robot.scene.to_pin_q``), velocities and torques
@@ -40,6 +51,8 @@ class MomentumObserver:
         self._integral = np.zeros(model.nv)
         self._residual = np.zeros(model.nv)
         self._started = False
+        self._max_step = MAX_GAIN_STEP / float(np.max(gain_array))
+        self.held_gaps = 0
 
     @property
     def dof(self) -> int:
@@ -67,7 +80,8 @@ class MomentumObserver:
 
         q: (nq,) and dq: (nv,) measured state now; tau: (nv,) joint torque the motors applied during
         the last ``dt`` seconds (commanded torque after saturation, plus gravity
-        compensation if the robot adds it itself). The first call only initialises.
+        compensation if the robot adds it itself). The first call only initialises; a
+        ``dt`` too long to integrate (K dt > MAX_GAIN_STEP) holds the last estimate.
         """
         if not self._started:
             self.reset(q, dq)
@@ -81,6 +95,15 @@ class MomentumObserver:
         rate = dq @ (pin.computeCoriolisMatrix(model, data, q, dq) - self._damping_matrix)
         gravity = pin.computeGeneralizedGravity(model, data, q).copy()
         self.gravity = gravity
+        self._kinematics_ready = True
+        if not 0.0 <= dt <= self._max_step:
+            # A gap: the residual r = K (p - integral) keeps its value when the integral
+            # restarts at p - r / K.
+            if not np.isfinite(dt):
+                raise ValueError(f"observer dt must be finite, got {dt}")
+            self._integral = momentum - self._residual / self._gain
+            self.held_gaps += 1
+            return self._residual.copy()
         # Rectangle rule with the previous residual: exact for the semi-implicit Euler step
         # of the simulator up to O(dt) in the change of M over one sample.
         rate += tau
@@ -91,7 +114,6 @@ class MomentumObserver:
         momentum -= self._integral
         momentum *= self._gain
         self._residual = momentum
-        self._kinematics_ready = True
         return self._residual.copy()
 
     def frame_kinematics(self, frame: int) -> tuple[np.ndarray, pin.SE3]:

@@ -6,6 +6,7 @@ Each test uses only the protocol plus one way to push the hand (the simulated pe
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -17,6 +18,7 @@ from study.arms.base import ArmBackend, ArmState, ImpedanceCommand, StopReason
 from study.arms.control import PANDA_DAMPING, PANDA_STIFFNESS
 from study.arms.mujoco_arm import MuJoCoArm
 from study.robot.scene import Scene, hand_pose, load_scene
+from study.trial import limit_detail
 
 STIFFNESS = np.array(PANDA_STIFFNESS)
 DAMPING = np.array(PANDA_DAMPING)
@@ -177,6 +179,15 @@ def test_force_limit_stops_the_arm(rig: Rig) -> None:
         rig.push(np.zeros(6))
     stopped = [s for s in states if s.stopped]
     assert stopped and stopped[0].stop_reason is StopReason.FORCE_LIMIT
+    # after the push is gone the stopped arm still reports what tripped it: the value of
+    # the tripping sample, not of the state the caller reads now (about 0 N)
+    later = cycles(rig.arm, 0.3)
+    assert np.linalg.norm(later[-1].ee_wrench[:3]) < force_limit
+    detail = limit_detail(later[-1], rig.arm.capabilities)
+    match = re.fullmatch(r"force_limit: hand force (\S+) N > (\S+) N", detail)
+    assert match, detail
+    assert force_limit < float(match[1]) < 2.0 * force_limit
+    assert float(match[2]) == pytest.approx(force_limit)
 
 
 def test_watchdog_stops_the_arm_when_commands_stop(rig: Rig) -> None:

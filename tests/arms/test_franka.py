@@ -124,12 +124,6 @@ def _watchdog_stop(result) -> bool:
                for _, kind, detail in result.events)
 
 
-# Slow until a known fault is mended: on a 2.0 GHz 2-core machine, in the full suite (not
-# alone), the trial stopped at the force limit in 2 of 2 runs, its event reporting 3.15e7 N
-# once and 0.06 N once. The 0.06 N is the state read after the stop (trial.limit_detail),
-# not the one that tripped it; the trip is most likely the observer's step after a stalled
-# real-time cycle (FrankaArm._cycle passes the whole gap as one dt).
-@pytest.mark.slow
 def test_a_whole_trial_learns_from_the_push_and_records_mcap(franka, scene, tmp_path: Path):
     # franky-sim runs in real time beside this process. On a loaded 2-core machine the trial
     # loop was once descheduled past the adapter's 0.5 s command watchdog (in the full suite

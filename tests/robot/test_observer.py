@@ -128,3 +128,71 @@ def test_estimate_wrench_matches_the_normal_equations_near_a_singularity():
     # integer input is converted, not rejected
     np.testing.assert_allclose(estimate_wrench(np.eye(6, 7, dtype=int), np.arange(7)),
                                np.arange(6) / (1 + 1e-6), rtol=1e-12)
+
+
+def _observe(scene, samples, gain, *, stride_at):
+    """Run a Python observer on recorded MuJoCo samples (time, q, dq, tau_measured, truth),
+    keeping every ``stride_at(t)``-th one: a loop that stalls drops the samples between."""
+    observer = MomentumObserver(scene.pin_model, gain=gain)
+    out, k, last_time = [], 0, None
+    while k < len(samples):
+        time, q, dq, tau, truth = samples[k]
+        dt = 1e-3 if last_time is None else time - last_time
+        out.append((time, observer.update(q, dq, tau, dt), truth))
+        last_time = time
+        k += stride_at(time)
+    return observer, out
+
+
+def test_a_stalled_loop_holds_the_estimate_instead_of_diverging(scene):
+    # The Franka loop runs in Python: under load it can miss cycles, and the next state
+    # arrives tens of ms later. The rectangle rule's factor 1 - K dt is -2 at K = 50,
+    # dt = 60 ms: without the hold the estimate doubles every sample (1e6 after 20).
+    wrench = np.array([0.0, 6.0, -18.0, 0.0, 0.0, 0.0])
+    arm = MuJoCoArm(scene)
+    gains = TrackingGains.for_robot("panda", 7, scene.torque_limits)
+    home = np.array(scene.home)
+    direction = np.array([1.0, 0.6, 0.0, 0.8, 0.0, 0.5, 1.0])
+    samples = []
+    for k in range(3000):
+        t = k * 1e-3
+        push = wrench if t >= 0.3 else np.zeros(6)
+        arm.command_impedance(ImpedanceCommand(
+            home + 0.25 * np.sin(np.pi * t) * direction,
+            0.25 * np.pi * np.cos(np.pi * t) * direction,
+            gains.stiffness, gains.damping, np.zeros(7)))
+        arm.apply_hand_wrench(push)
+        state = arm.wait_for_next_cycle()
+        samples.append((state.time, state.q, state.dq, state.tau_measured,
+                        _true_torque(scene, state.q, push)))
+    # every sample: the Python observer sees the push as the arm's own does
+    _, steady = _observe(scene, samples, 50.0, stride_at=lambda t: 1)
+    est, truth = steady[-1][1], steady[-1][2]
+    assert np.abs(est - truth).max() < 0.05 * np.abs(truth).max()
+    # 60 ms gaps from 1.0 to 2.0 s, then every sample again
+    observer, gapped = _observe(scene, samples, 50.0,
+                                stride_at=lambda t: 60 if 1.0 <= t < 2.0 else 1)
+    assert observer.held_gaps >= 15
+    worst = max(np.abs(e).max() for _, e, _ in gapped)
+    assert worst < 1.2 * max(np.abs(tr).max() for _, _, tr in gapped)
+    # across the gaps the estimate is the last one seen: the push, not zero, not a spike
+    during = [(e, tr) for time, e, tr in gapped if 1.0 <= time < 2.0]
+    assert all(np.dot(e, tr) / np.dot(tr, tr) > 0.8 for e, tr in during)
+    # back at 1 kHz it tracks again within 0.2 s (ten time constants)
+    after = [(e, tr) for time, e, tr in gapped if time > 2.3]
+    assert max(np.abs(e - tr).max() for e, tr in after) < 0.05 * np.abs(wrench).max()
+
+
+def test_the_hold_keeps_the_kinematics_of_the_sample(scene):
+    observer = MomentumObserver(scene.pin_model, gain=50.0)
+    q = np.array(scene.home)
+    observer.update(q, np.zeros(7), np.zeros(7), 1e-3)
+    observer.update(q + 0.1, np.zeros(7), np.zeros(7), 0.5)  # a gap of half a second
+    assert observer.held_gaps == 1
+    jacobian, _ = observer.frame_kinematics(scene.hand_frame)
+    data = scene.pin_model.createData()
+    np.testing.assert_allclose(
+        jacobian, pin.computeFrameJacobian(scene.pin_model, data, q + 0.1, scene.hand_frame,
+                                           pin.LOCAL_WORLD_ALIGNED), atol=1e-12)
+    with pytest.raises(ValueError, match="finite"):
+        observer.update(q, np.zeros(7), np.zeros(7), float("nan"))
