@@ -7,8 +7,9 @@ per strategy and task, and the comparison goal for each learner beyond the paper
      the base study's people, whatever population that protocol names;
   2. phri simulate --protocol P --participants N --seed S --out sessions/<name>-seed<S>
      (an existing, finished study there is kept and re-analysed when every participant
-     of it was run with this protocol file; one run with another version is refused, not
-     replaced: move it away to simulate afresh);
+     of it was run with this protocol file and this version of the toolkit's code,
+     ``study.provenance.source_sha256``; one run with another version of either is
+     refused, not replaced: move it away to simulate afresh);
   3. phri analyze ... --out reports/<name>-seed<S>/tables;
   4. prints and writes reports/<name>-seed<S>/comparison.md: cell means of every measure,
      the goal check (``analysis.learner_comparison.goal_check``) and Tukey HSD of DotFinal
@@ -32,6 +33,7 @@ from analysis.learner_comparison import PAPER_STRATEGIES, cell_means, goal_check
 from analysis.stats import tukey_hsd
 from analysis.tables import to_markdown
 from study.design import comparison_differences, load_design
+from study.provenance import source_sha256
 from study.recording.sessions import MANIFEST_NAME, read_manifest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -49,11 +51,14 @@ def _phri(*args: str) -> None:
 
 
 def _stale_sessions(sessions: Path, sha256: str) -> list[str]:
-    """Manifests under ``sessions`` whose protocol is not the one with ``sha256``."""
+    """Manifests under ``sessions`` whose protocol is not the one with ``sha256``, or that
+    were run (in whole or in part) by another version of the toolkit's code."""
+    code = source_sha256()
     stale = []
     for folder in sorted(sessions.glob("sub-*")):
         manifest = read_manifest(folder)
-        if manifest is None or manifest.protocol_sha256 != sha256:
+        if (manifest is None or manifest.protocol_sha256 != sha256
+                or manifest.software_sha256s() != {code}):
             stale.append(str(folder / MANIFEST_NAME))
     return stale
 
@@ -107,8 +112,9 @@ def main() -> int:
         stale = _stale_sessions(sessions, design.sha256)
         if stale:
             print(f"{sessions}: {len(stale)} participant(s) were run with another version of "
-                  f"{args.protocol.name} (e.g. {stale[0]}); move the folder away to simulate "
-                  f"the study again with this one", file=sys.stderr)
+                  f"{args.protocol.name} or of the toolkit's code (e.g. {stale[0]}: "
+                  f"protocol.sha256, software_sha256); move the folder away to simulate "
+                  f"the study again with these", file=sys.stderr)
             return 2
     else:
         _phri("simulate", "--protocol", str(args.protocol), "--participants",

@@ -24,6 +24,7 @@ import pandas as pd
 from study import __version__
 from study.conditions import Condition
 from study.design import StudyDesign
+from study.provenance import source_sha256
 from study.questionnaire.items import Questionnaire
 from study.recording.delimited import read_delimited
 from study.recording.format import (
@@ -374,6 +375,7 @@ class Session:
             "protocol": {"source": design.source, "name": design.name,
                          "sha256": design.sha256},
             "software_version": __version__,
+            "software_sha256": source_sha256(),
             "entropy": list(entropy),
             "created": now_iso(),
             "updated": now_iso(),
@@ -413,6 +415,7 @@ class Session:
             "order": [c.name for c in order],
             "protocol": {"source": design.source, "name": design.name, "sha256": design.sha256},
             "software_version": __version__,
+            "software_sha256": source_sha256(),
             "entropy": [],
             "created": now_iso(),
             "updated": now_iso(),
@@ -489,6 +492,17 @@ class Session:
     def protocol_sha256(self) -> str:
         return str(self.manifest["protocol"].get("sha256", ""))
 
+    def software_sha256s(self) -> set[str]:
+        """Every version of the toolkit's source (``study.provenance.source_sha256``) that
+        started this session or one of its attempts (a session resumed after a change of
+        the code has two); ``""`` stands for a session or attempt made before it was kept."""
+        found = {str(self.manifest.get("software_sha256", ""))}
+        for entry in self.manifest["trials"]:
+            # attempts that ran here (an imported one has no start: the session's covers it)
+            found.update(str(a.get("software_sha256", "")) for a in entry["attempts"]
+                         if "started" in a)
+        return found
+
     def attempts(self) -> list[Attempt]:
         """Every attempt of every trial, in trial order."""
         return [Attempt(trial_index=int(entry["index"]), kind=str(entry.get("kind", "")),
@@ -551,7 +565,8 @@ class Session:
             attempt += 1
             path = self.trial_path(slot.file_name(attempt))
         entry["attempts"].append({"attempt": attempt, "file": path.name, "seed": seed,
-                                  "status": STATUS_RUNNING, "started": now_iso()})
+                                  "status": STATUS_RUNNING, "started": now_iso(),
+                                  "software_sha256": source_sha256()})
         entry["status"] = STATUS_RUNNING
         self.save()
         return attempt, path
