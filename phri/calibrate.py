@@ -129,7 +129,9 @@ def provenance(result: CalibrationResult, *, sessions: str, target: Target,
         "counts, ...) and the paper's statistics (held out).",
         f"Search: optuna TPE, seed {args.seed}, {result.candidates} candidates on "
         f"{args.screen_participants} simulated people x each cell (common random numbers);",
-        f"confirm: the best {args.finalists} on {args.confirm_participants} other people.",
+        f"confirm: the best {args.finalists}" + (" and the start" if args.start else "")
+        + f" on {args.confirm_participants} other people; candidate: search, confirmed: "
+        + "; ".join(f"{n}: {s:.3f}, {c:.3f}" for n, s, c in result.finalists) + ".",
         f"Searched: {', '.join(SEARCH_SPACE)}.",
         f"Set, not fitted: {', '.join(f'{k} = {v:g}' for k, v in FIXED.items())}.",
         "Measured on the recorded interaction times (study.calibration.fit.budget_spreads): "
@@ -196,7 +198,8 @@ def fit(logs: Sequence[TrialLog], args: argparse.Namespace, *, sessions: str) ->
             seed=args.seed, candidates=args.candidates, start=start_table,
             screen_participants=args.screen_participants, finalists=args.finalists,
             confirm_participants=args.confirm_participants,
-            progress=lambda stage, done, total: bar.update(tasks[stage], completed=done))
+            progress=lambda stage, done, total: bar.update(tasks[stage], completed=done,
+                                                           total=total))
     seconds = time.perf_counter() - start
     comments = provenance(result, sessions=sessions, target=target, recorded_ranges=recorded,
                           seconds=seconds, args=args)

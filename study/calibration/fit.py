@@ -12,8 +12,9 @@ Procedure (``calibrate``), seeded and resumable:
    (the rest keep ``FIXED``); each is scored on a small, fixed set of simulated trials
    (``screen_participants`` people x every cell); every candidate sees the same people and
    noise draws (common random numbers), so differences between candidates are theirs;
-2. confirm: the ``finalists`` best candidates are scored again on ``confirm_participants``
-   other people, and the best of those is the fit.
+2. confirm: the ``finalists`` best candidates, and the ``start`` candidate when one was
+   given, are scored again on ``confirm_participants`` other people, and the best of those
+   is the fit (so a fit that continues another is kept only if it beats it there).
 Each scored candidate is stored in an SQLite optuna study; a run that stops resumes where
 it was, and the sampler is re-seeded from (seed, candidate number), so a resumed run
 proposes what an uninterrupted one would have.
@@ -279,6 +280,14 @@ def start_values(values: Mapping[str, float]) -> dict[str, float]:
             for name, p in SEARCH_SPACE.items() if name in values}
 
 
+def _is_start(trial, start: Mapping[str, float] | None) -> bool:
+    """Whether ``trial`` is the candidate ``start`` was scored as (marked when enqueued; in
+    a study stored before the mark, the first trial with exactly those values)."""
+    if trial.user_attrs.get("start"):
+        return True
+    return bool(start) and trial.number == 0 and trial.params == start_values(start)
+
+
 def _sampler(seed: int, number: int):
     import optuna
 
@@ -324,7 +333,7 @@ def calibrate(target: Target, simulate: Simulate, ranges: Mapping[str, Sequence[
         started = now
 
     if start and not study.trials:
-        study.enqueue_trial(start_values(start))
+        study.enqueue_trial(start_values(start), user_attrs={"start": True})
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     for number in range(len(done), candidates):
         study.sampler = _sampler(seed, number)
@@ -339,6 +348,11 @@ def calibrate(target: Target, simulate: Simulate, ranges: Mapping[str, Sequence[
     complete = sorted((t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE),
                       key=lambda t: (t.value, t.number))[:candidates]
     best = complete[:finalists]
+    # The start (the fit it continues) is confirmed beside the finalists on the same people,
+    # so the result beats it there or is it: the best of many noisy screen scores is
+    # optimistic, and a finalist could otherwise replace a better start by noise alone.
+    incumbent = [t for t in complete[finalists:] if _is_start(t, start)][:1]
+    best = best + incumbent
     scored = []
     for k, trial in enumerate(best):
         key = f"confirm_discrepancy_{trial.number}"

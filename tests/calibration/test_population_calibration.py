@@ -101,3 +101,23 @@ def test_fit_moves_towards_the_truth_and_writes_a_loadable_population(tmp_path):
                     encoding="utf-8")
     assert load_population(path) == result.population
     assert isinstance(result.population, PopulationModel)
+
+
+def test_the_start_is_confirmed_beside_the_finalists(tmp_path):
+    def run(name, start, candidates=12):
+        return calibrate(_target(), _fake_simulate, RANGES,
+                         storage=f"sqlite:///{tmp_path}/{name}", study_name="population",
+                         seed=3, candidates=candidates, screen_participants=2, finalists=2,
+                         confirm_participants=3, start=start)
+
+    # a start far from the truth is confirmed too, and loses
+    far = {name: p.lower for name, p in SEARCH_SPACE.items()}
+    result = run("far.db", far)
+    numbers = [n for n, _, _ in result.finalists]
+    assert len(numbers) == 3 and 0 in numbers  # two finalists and the start
+    start_confirmed = next(c for n, _, c in result.finalists if n == 0)
+    assert result.discrepancy < start_confirmed
+    # the fit is the best confirmed, the start included
+    assert result.discrepancy == min(c for _, _, c in result.finalists)
+    # without a start: the finalists only
+    assert len(run("none.db", None).finalists) == 2
