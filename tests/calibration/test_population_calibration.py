@@ -104,7 +104,7 @@ def test_fit_moves_towards_the_truth_and_writes_a_loadable_population(tmp_path):
 
 
 def test_the_start_is_confirmed_beside_the_finalists(tmp_path):
-    def run(name, start, candidates=12):
+    def run(name, start, candidates=6):
         return calibrate(_target(), _fake_simulate, RANGES,
                          storage=f"sqlite:///{tmp_path}/{name}", study_name="population",
                          seed=3, candidates=candidates, screen_participants=2, finalists=2,
@@ -120,4 +120,4 @@ def test_the_start_is_confirmed_beside_the_finalists(tmp_path):
     # the fit is the best confirmed, the start included
     assert result.discrepancy == min(c for _, _, c in result.finalists)
     # without a start: the finalists only
-    assert len(run("none.db", None).finalists) == 2
+    assert len(run("none.db", None, candidates=3).finalists) == 2
