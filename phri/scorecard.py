@@ -70,6 +70,7 @@ def write_comparison(simulated: Path, real: Path, protocol: Path, out: Path) -> 
     import pandas as pd
 
     from analysis.figures.people import (
+        CLIPPING,
         CROSSTALK,
         FITTED,
         HELD_OUT,
@@ -96,7 +97,7 @@ def write_comparison(simulated: Path, real: Path, protocol: Path, out: Path) -> 
                       ignore_index=True)
     save_figure(people_figure(frame), out, "people")
     measures = [*FITTED, *HELD_OUT] + [m for m in measure_names(design.learned_features)
-                                       if m not in HELD_OUT] + list(CROSSTALK)
+                                       if m not in HELD_OUT] + list(CROSSTALK) + list(CLIPPING)
     table = comparison_table(frame, measures)
     table.to_csv(out / "people_means.csv")
     (out / "people_means.md").write_text(table.round(3).to_markdown(), encoding="utf-8")

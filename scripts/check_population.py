@@ -27,6 +27,9 @@ import numpy as np
 CHECK_STREAM = 7  # simulated people of neither the search (0) nor the confirmation (1)
 
 
+REPORTED = ("at_clip", "moving_step")  # study.calibration.summaries: not fitted
+
+
 def _cell_means(logs, ranges_by_task):
     from study.calibration.summaries import cell_summaries
 
@@ -81,11 +84,13 @@ def main() -> None:
     print(f"held-out vs fitted people:    {discrepancy(fitted_target, held_logs, recorded):.3f}")
     sim_cells = _cell_means(simulated, ranges)
     held_cells = _cell_means(held_logs, recorded)
-    print("cell, statistic: fitted people / held-out people / simulated")
+    fitted_cells = _cell_means(fitted_logs, recorded)
+    print("cell, statistic: fitted people / held-out people / simulated "
+          "(the last two statistics are reported, not fitted)")
     for cell in fitted_target.cells:
-        for name in fitted_names(fitted_logs[0].feature_names):
+        for name in (*fitted_names(fitted_logs[0].feature_names), *REPORTED):
             print(f"{cell[0]:>11} {cell[1]:>13} {name:>15}: "
-                  f"{fitted_target.means[cell][name]:7.2f} "
+                  f"{_mean(fitted_cells[cell][name]):7.2f} "
                   f"{_mean(held_cells[cell][name]):7.2f} {_mean(sim_cells[cell][name]):7.2f}")
 
 

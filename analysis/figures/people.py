@@ -23,6 +23,8 @@ HELD_OUT = ("DotFinal", "CupAway", "TableAway")
 # per trial, not fitted: how much a push meant for one feature moved the other
 # (``push_crosstalk``); in the comparison table, not in the figure
 CROSSTALK = ("cup_per_table_push", "table_per_cup_push")
+# per trial, not fitted: updates at the weights' clip, and the size of those that moved one
+CLIPPING = ("at_clip", "moving_step")
 TITLES = {"onset": "first update (s)", "last": "last update (s)", "updates": "updates",
           "bouts": "pushes", "push_length": "push length (s)",
           "pause": "rest between pushes (s)", "interaction": "interaction (s)",

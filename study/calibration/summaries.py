@@ -27,6 +27,11 @@ Per trial (``trial_summary``):
   theta_<f>@<t>  weight f held at t s (the weights' path over time, ``PATH_TIMES``)
   undo_share  of the updates after a weight first moved away from theta*, the share that
               moved one back towards theta* (reported, not fitted)
+  at_clip     share of the updates made with a weight already at its clip (reported, not
+              fitted): people who go on pushing after the robot's weight has saturated.
+              In the recorded study every update that changed nothing had a weight at +-1,
+              so ``step``'s median mixes small updates with clipped ones
+  moving_step median |dtheta|_1 of the updates that changed a weight (reported, not fitted)
 
 ``cell_summaries`` averages them per (task, strategy) cell of a study.
 """
@@ -143,6 +148,17 @@ def undo_share(log: TrialLog) -> float:
     return float(back.mean()) if back.size else math.nan
 
 
+def clip_share(log: TrialLog, *, clip: tuple[float, float] = (-1.0, 1.0)) -> float:
+    """Share of the updates made with some weight at its clip before the update (module
+    docstring, ``at_clip``); NaN with no update. ``clip``: the learner's bounds."""
+    if len(log.thetas) == 0:
+        return math.nan
+    before = np.vstack([log.theta0[None, :], log.thetas[:-1]])
+    at_bound = np.any((before <= clip[0] + _CLIP_TOLERANCE)
+                      | (before >= clip[1] - _CLIP_TOLERANCE), axis=1)
+    return float(np.mean(at_bound))
+
+
 def interaction_seconds(log: TrialLog) -> float:
     """Samples with any non-zero thresholded torque x the sample period (s)."""
     pushed = np.any(log.interaction_torques != 0.0, axis=1)
@@ -153,7 +169,8 @@ def summary_names(feature_names: Sequence[str]) -> tuple[str, ...]:
     """Keys of ``trial_summary`` in order."""
     path = tuple(f"theta_{f}@{t:g}" for t in PATH_TIMES for f in feature_names)
     return ("onset", "last", "updates", "bouts", "push_length", "pause", "interaction",
-            "cup_share", "step", "arm_torque", "wrist_torque", *path, "undo_share")
+            "cup_share", "step", "arm_torque", "wrist_torque", *path, "undo_share",
+            "at_clip", "moving_step")
 
 
 def trial_summary(log: TrialLog, ranges: Sequence[float], *,
@@ -187,6 +204,9 @@ def trial_summary(log: TrialLog, ranges: Sequence[float], *,
         out.update({f"theta_{f}@{t:g}": float(v)
                     for f, v in zip(log.feature_names, held, strict=True)})
     out["undo_share"] = undo_share(log)
+    out["at_clip"] = clip_share(log)
+    moving = steps[steps > 0]
+    out["moving_step"] = float(np.median(moving)) if moving.size else math.nan
     return out
 
 

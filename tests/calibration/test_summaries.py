@@ -123,3 +123,22 @@ def test_push_crosstalk_is_the_other_features_change_over_each_led_push():
     # a push that moves both weights equally leads neither
     tied = push_crosstalk(_log([4.0, 4.1], [[0.2, 0.2], [0.4, 0.4]]))
     assert all(math.isnan(v) for v in tied)
+
+
+def test_updates_at_the_clip_and_the_size_of_those_that_moved_a_weight():
+    # one-at-a-time on task 1: the table weight reaches its clip at the third update, and
+    # the person goes on pushing: two updates that change nothing, then one that lowers it
+    thetas = [[0.0, 0.4], [0.0, 0.8], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0], [0.0, 0.9]]
+    log = _log(TIMES, thetas, strategy="one_at_a_time")
+    summary = trial_summary(log, (1.0, 1.0))
+    # made with a weight at 1 before them: the 4th, 5th and 6th of 6
+    assert summary["at_clip"] == pytest.approx(3 / 6)
+    # |dtheta|_1 = 0.4, 0.4, 0.2, 0, 0, 0.1: the median is 0.15, of the four that moved 0.3
+    assert summary["step"] == pytest.approx(0.15)
+    assert summary["moving_step"] == pytest.approx(0.3)
+    # the lower clip counts too; an update that moves a weight off the clip was made at it
+    low = _log([1.0, 1.1, 1.2], [[-1.0, 0.0], [-0.8, 0.0], [-0.8, 0.2]])
+    assert trial_summary(low, (1.0, 1.0))["at_clip"] == pytest.approx(1 / 3)
+    empty = _log([], np.zeros((0, 2)))
+    assert math.isnan(trial_summary(empty, (1.0, 1.0))["at_clip"])
+    assert math.isnan(trial_summary(empty, (1.0, 1.0))["moving_step"])
