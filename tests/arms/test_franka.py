@@ -135,7 +135,9 @@ def test_a_whole_trial_learns_from_the_push_and_records_mcap(franka, scene, tmp_
         if not _watchdog_stop(result):
             break
     assert result.status == "complete", result.events
-    assert result.n_corrections >= 3 and len(result.updates) >= 3
+    # How many updates a push makes depends on how many 10 Hz samples it lasted in
+    # franky-sim's real time: on a loaded machine 2 once took the table weight to its clip.
+    assert result.n_corrections >= 1 and len(result.updates) >= 1
     # the person wants (cup 0, table 1): the pushes taught the table weight, more than the
     # cup's. (Their hand torque also turns the cup towards their own plan's orientation, so
     # the cup weight may move too; that is the learner's business, not the adapter's.) How
