@@ -52,6 +52,12 @@ PATH_TIMES = (5.0, 10.0, 15.0)  # s; the final weights are the held-out DotFinal
 _CLIP_TOLERANCE = 1e-9
 
 
+def _at_clip(thetas: np.ndarray, clip: tuple[float, float]) -> np.ndarray:
+    """(K,) whether any weight of each row of ``thetas`` (K, F) is at a clip bound."""
+    return np.any((thetas <= clip[0] + _CLIP_TOLERANCE) | (thetas >= clip[1] - _CLIP_TOLERANCE),
+                  axis=1)
+
+
 def theta_at(log: TrialLog, t: float) -> np.ndarray:
     """(F,) weights held at time t: after the last update at or before t, theta0 before."""
     k = int(np.searchsorted(log.update_times, t, side="right"))
@@ -107,8 +113,7 @@ def push_split(log: TrialLog, ranges: Sequence[float], *, strategy: str,
     if strategy == "one_at_a_time":
         changed = moved.sum(axis=1) > 0
         return float(np.mean(moved[changed, 0] > 0)) if changed.any() else math.nan
-    at_bound = np.any((log.thetas[:, :2] <= clip[0] + _CLIP_TOLERANCE)
-                      | (log.thetas[:, :2] >= clip[1] - _CLIP_TOLERANCE), axis=1)
+    at_bound = _at_clip(log.thetas[:, :2], clip)
     scaled = moved / np.asarray(ranges[:2], dtype=float)
     total = scaled.sum(axis=1)
     keep = ~at_bound & (total > 0)
@@ -154,9 +159,7 @@ def clip_share(log: TrialLog, *, clip: tuple[float, float] = (-1.0, 1.0)) -> flo
     if len(log.thetas) == 0:
         return math.nan
     before = np.vstack([log.theta0[None, :], log.thetas[:-1]])
-    at_bound = np.any((before <= clip[0] + _CLIP_TOLERANCE)
-                      | (before >= clip[1] - _CLIP_TOLERANCE), axis=1)
-    return float(np.mean(at_bound))
+    return float(np.mean(_at_clip(before, clip)))
 
 
 def interaction_seconds(log: TrialLog) -> float:
