@@ -299,11 +299,11 @@ def test_write_paper_figures_writes_png_and_pdf(frames, tmp_path):
         assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert paths[1].read_bytes()[:5] == b"%PDF-"
         assert paths[0].stat().st_size > 10_000
-    # Same frames, same PDF bytes: no timestamps in the files.
-    again = write_paper_figures(study, tmp_path / "again")
-    assert (
-        again["fig5_final_weights"][1].read_bytes() == written["fig5_final_weights"][1].read_bytes()
-    )
+    # Same frames, same PDF bytes: no timestamps in the files (one figure is enough: they
+    # share save_figure).
+    axes = weights.plot_final_weights(study.measures, tukey=study.tukey)
+    _, again = style.save_figure(axes[0].figure, tmp_path / "again", "fig5_final_weights")
+    assert again.read_bytes() == written["fig5_final_weights"][1].read_bytes()
 
 
 def test_figures_without_questionnaire_or_series_are_skipped_not_faked(frames, tmp_path):

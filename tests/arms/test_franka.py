@@ -124,6 +124,8 @@ def _watchdog_stop(result) -> bool:
                for _, kind, detail in result.events)
 
 
+@pytest.mark.slow  # about 30 s of franky-sim's real time; the pulled-cable test below runs
+# a shorter trial through the same adapter in the default suite
 def test_a_whole_trial_learns_from_the_push_and_records_mcap(franka, scene, tmp_path: Path):
     # franky-sim runs in real time beside this process. On a loaded 2-core machine the trial
     # loop was once descheduled past the adapter's 0.5 s command watchdog (in the full suite
@@ -243,7 +245,8 @@ def test_scene_kinematics_are_the_fr3s(franka, scene):
         arm = franka_module.FrankaArm(scene, config=_at(franka_module, sim))
         try:
             goal = scene.home + np.array([0.5, 0.3, -0.4, 0.4, 0.6, -0.3, 0.5])
-            errors = []
+            start = arm.read().q.copy()
+            errors, seen = [], []
 
             class Watching:  # checks every state move_to sees on its way
                 def __getattr__(self, name):
@@ -253,12 +256,20 @@ def test_scene_kinematics_are_the_fr3s(franka, scene):
                     state, position, rotation = arm.ee_pose_reported()
                     errors.append(max(np.abs(position - state.ee_position).max(),
                                       np.abs(rotation - state.ee_rotation).max()))
+                    seen.append(state.q.copy())
                     return arm.wait_for_next_cycle()
 
             state = franka_module.move_to(Watching(), goal, stiffness=STIFFNESS,
                                           damping=DAMPING, max_speed=0.8)
             assert np.abs(state.q - goal).max() < 0.02
-            assert len(errors) > 500
+            # The comparison covers the whole motion, densely: how many cycles a Python loop
+            # sees depends on the machine's load (1400 idle, 281 once in CI), so the test
+            # asserts coverage, not a count: from the start to the goal in steps under
+            # 0.05 rad (at the 0.8 rad/s cap that is still a sample every 60 ms).
+            seen = np.array(seen)
+            assert np.abs(seen[0] - start).max() < 0.02
+            assert np.abs(seen[-1] - goal).max() < 0.05
+            assert np.abs(np.diff(seen, axis=0)).max() < 0.05
             # The first few states straddle the switch from idle reading to torque control;
             # under a loaded machine franky-sim's O_T_EE there lagged its q by ~5e-6 (seen
             # once in 4 full CI runs). Kinematics are compared along the motion after it.

@@ -29,8 +29,10 @@ def authors_table() -> pd.DataFrame:
                         task_code=table["task"], k=table["attempt"])
 
 
-def imported(root, out, participants=None):
-    result = import_iact_control(root, out, participants=participants)
+def imported(root, out, participants=None, *, result=None):
+    """Import (unless ``result`` is the import already in ``out``), load and measure."""
+    if result is None:
+        result = import_iact_control(root, out, participants=participants)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         study = load_sessions(out)
@@ -176,8 +178,8 @@ def test_a_failed_import_leaves_nothing(iact_root, tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_all_72_trials_equal_the_authors(iact_root, tmp_path):
-    result, study, measures = imported(iact_root, tmp_path / "sessions")
+def test_all_72_trials_equal_the_authors(iact_root, whole_study):
+    result, study, measures = imported(iact_root, whole_study[1], result=whole_study[0])
     merged = compare(measures)
     assert len(merged) == len(authors_table()) == 72
     for column in EXACT:

@@ -13,7 +13,6 @@ from iact_data import EXPERIMENTAL, needs_data
 from analysis.iact_measures import analysed_measures, iact_measures_frame
 from analysis.load import load_sessions
 from analysis.stats import factorial_anova, scale_reliability, score_scales, tukey_hsd
-from study.importers.iact_control import import_iact_control
 
 pytestmark = needs_data
 R_DIR = Path(__file__).parent / "r"
@@ -66,11 +65,10 @@ def test_tukey_on_the_authors_dotfinal_equals_r():
                                                abs=1e-9)
 
 
-def test_our_import_gives_the_same_statistics(iact_root, tmp_path):
-    import_iact_control(iact_root, tmp_path / "sessions")
+def test_our_import_gives_the_same_statistics(whole_study):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        study = load_sessions(tmp_path / "sessions")
+        study = load_sessions(whole_study[1])
     frame = iact_measures_frame(study.trial_logs)
     exact = [m for m in analysed_measures(frame)
              if m not in ("CupDiffFinal", "TableDiffFinal", "RegretFinal")]

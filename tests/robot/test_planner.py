@@ -231,8 +231,17 @@ ORIGINS = {
 }
 
 
-@pytest.mark.parametrize("robot", ["panda", pytest.param("jaco", marks=pytest.mark.slow)])
-def test_no_weight_on_the_study_grid_plans_through_the_table(robot):
+# The default suite plans the grid's corners, edges and centre (9 of 25 weights, where the
+# extremes are); the slow one every weight and the JACO2 too.
+CORNERS = [(c, t) for c in (-1.0, 0.0, 1.0) for t in (-1.0, 0.0, 1.0)]
+
+
+@pytest.mark.parametrize(("robot", "grid"), [
+    ("panda", CORNERS),
+    pytest.param("panda", STUDY_GRID, marks=pytest.mark.slow),
+    pytest.param("jaco", STUDY_GRID, marks=pytest.mark.slow),
+], ids=["panda-corners", "panda-grid", "jaco-grid"])
+def test_no_weight_on_the_study_grid_plans_through_the_table(robot, grid):
     import mujoco
     import pinocchio as pin
 
@@ -249,7 +258,7 @@ def test_no_weight_on_the_study_grid_plans_through_the_table(robot):
     for name, spec in DESIGNS[robot].tasks.items():
         planner = _protocol_planner(robot, spec, scene)
         previous = None
-        for theta in STUDY_GRID:
+        for theta in grid:
             plan = planner.plan(np.array(theta), warm_start=previous)
             assert plan.converged, (name, theta)
             previous = plan.trajectory

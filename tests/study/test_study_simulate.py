@@ -87,15 +87,13 @@ def test_parallel_study_is_reproducible(tmp_path, short_design):
     # ... and refuses to mix seeds in one folder.
     with pytest.raises(ValueError, match="entropy"):
         simulate_study(short_design, participants=1, out=a, seed=4, jobs=1, progress=False)
-
-
-def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path, short_design):
-    runs = {name: simulate_study(short_design, participants=1, out=tmp_path / name,
-                                 seed=seed, jobs=1, progress=False, max_attempts=20)
-            for name, seed in (("a", 1), ("b", 1), ("c", 2))}
-    numbers = {name: _numbers(out) for name, out in runs.items()}
-    assert numbers["a"] == numbers["b"]
-    assert numbers["a"] != numbers["c"]
+    # Another seed gives the same participant other numbers (so the equality above is not
+    # that of a run that ignores its seed).
+    c = simulate_study(short_design, participants=1, out=tmp_path / "c", seed=4, jobs=1,
+                       progress=False, max_attempts=20)
+    first = {k: v for k, v in numbers_a.items() if k.startswith("sub-P01")}
+    other = {k: v for k, v in _numbers(c).items() if k.startswith("sub-P01")}
+    assert first.keys() == other.keys() and first != other
 
 
 def _children(pid: int) -> set[int]:
@@ -119,6 +117,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow  # about 40 s; test_session_faults.py's SIGTERM test covers one session
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 def test_a_terminated_parallel_study_leaves_no_worker_and_resumes(tmp_path):
     # `kill` on `phri simulate --jobs 2`: its workers stop too (before, they went on
