@@ -20,8 +20,9 @@ import numpy as np
 
 from phri import with_examples
 from study.calibration.fit import (
+    DEFAULT_RECIPE,
     FIXED,
-    SEARCH_SPACE,
+    RECIPES,
     CalibrationResult,
     Target,
     calibrate,
@@ -66,6 +67,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--start", default=None,
                         help="population TOML whose searched values are scored first (e.g. "
                              "the current fit); default: none")
+    parser.add_argument("--recipe", choices=sorted(RECIPES), default=DEFAULT_RECIPE,
+                        help="what is fitted and searched (default %(default)s, the shipped "
+                             "fits': the median update size; clip: the share of updates at "
+                             "a weight's clip and the size of those that moved one, with the "
+                             "person's overshoot searched)")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -116,14 +122,16 @@ def provenance(result: CalibrationResult, *, sessions: str, target: Target,
                ) -> str:
     """The comments at the top of a fitted population file: how it was fitted."""
     trials = sum(target.counts.values())
+    recipe = RECIPES[args.recipe]
     searched = ", ".join(f"{k} = {v:.4g}" for k, v in result.values.items())
     return "\n".join([
         "Simulated participants fitted by `phri calibrate` (study.calibration.fit).",
         f"Recorded sessions: {sessions} ({trials} trials in {len(target.cells)} cells); "
         f"their feature ranges {[float(r) for r in recorded_ranges]}.",
-        "Fitted: per cell, the means of the first and last push time, the number of",
+        f"Fitted (recipe {recipe.name}): per cell, the means of the first and last push "
+        "time, the number of",
         "updates and of pushes, the length of a push and of a rest, the interaction time,",
-        "the split of each push between the features, the size of an update and the",
+        f"the split of each push between the features, {recipe.fitted_text} and the",
         "weights at 5, 10 and 15 s. Not fitted:",
         "the joint torques (they depend on the arm), the outcome measures (DotFinal, Away",
         "counts, ...) and the paper's statistics (held out).",
@@ -132,7 +140,7 @@ def provenance(result: CalibrationResult, *, sessions: str, target: Target,
         f"confirm: the best {args.finalists}" + (" and the start" if args.start else "")
         + f" on {args.confirm_participants} other people; candidate: search, confirmed: "
         + "; ".join(f"{n}: {s:.3f}, {c:.3f}" for n, s, c in result.finalists) + ".",
-        f"Searched: {', '.join(SEARCH_SPACE)}.",
+        f"Searched: {', '.join(recipe.search)}.",
         f"Set, not fitted: {', '.join(f'{k} = {v:g}' for k, v in FIXED.items())}.",
         "Measured on the recorded interaction times (study.calibration.fit.budget_spreads): "
         + ", ".join(f"{k} = {v:.3g}" for k, v in target.spreads.items()) + ".",
@@ -146,7 +154,8 @@ def provenance(result: CalibrationResult, *, sessions: str, target: Target,
         f"--out {args.out} --seed {args.seed} --candidates {args.candidates} "
         f"--screen-participants {args.screen_participants} --finalists {args.finalists} "
         f"--confirm-participants {args.confirm_participants} --jobs {args.jobs}"
-        + (f" --start {args.start}" if args.start else ""),
+        + (f" --start {args.start}" if args.start else "")
+        + (f" --recipe {args.recipe}" if args.recipe != DEFAULT_RECIPE else ""),
     ])
 
 
@@ -176,7 +185,8 @@ def fit(logs: Sequence[TrialLog], args: argparse.Namespace, *, sessions: str) ->
     if recorded is None:
         raise ValueError("--recorded-ranges: the protocol has no [interaction] "
                          "reference_ranges; give the recorded robot's feature ranges")
-    target = make_target(logs, np.asarray(recorded, dtype=float))
+    recipe = RECIPES[args.recipe]
+    target = make_target(logs, np.asarray(recorded, dtype=float), recipe=recipe)
     unknown = [task for task, _ in target.cells if task not in design.tasks]
     if unknown:
         raise ValueError(f"{args.protocol}: the sessions have task(s) {sorted(set(unknown))}"
@@ -196,6 +206,7 @@ def fit(logs: Sequence[TrialLog], args: argparse.Namespace, *, sessions: str) ->
         result = calibrate(
             target, pool, ranges, storage=f"sqlite:///{storage}", study_name="population",
             seed=args.seed, candidates=args.candidates, start=start_table,
+            search=recipe.search,
             screen_participants=args.screen_participants, finalists=args.finalists,
             confirm_participants=args.confirm_participants,
             progress=lambda stage, done, total: bar.update(tasks[stage], completed=done,

@@ -27,7 +27,7 @@ import numpy as np
 CHECK_STREAM = 7  # simulated people of neither the search (0) nor the confirmation (1)
 
 
-REPORTED = ("at_clip", "moving_step")  # study.calibration.summaries: not fitted
+REPORTED = ("step", "at_clip", "moving_step")  # printed too where the recipe does not fit them
 
 
 def _cell_means(logs, ranges_by_task):
@@ -51,7 +51,14 @@ def _mean(values) -> float:
 def main() -> None:
     from phri._calibration_runs import TrialPool, feature_ranges
     from phri.calibrate import recorded_study
-    from study.calibration.fit import discrepancy, fitted_names, make_target, trial_jobs
+    from study.calibration.fit import (
+        DEFAULT_RECIPE,
+        RECIPES,
+        discrepancy,
+        fitted_names,
+        make_target,
+        trial_jobs,
+    )
     from study.design import load_design
     from study.humans.population import load_population
 
@@ -64,15 +71,19 @@ def main() -> None:
     parser.add_argument("--stream", type=int, default=CHECK_STREAM,
                         help=f"seed stream of the simulated people (default {CHECK_STREAM}; "
                              "0 and 1 are calibration's search and confirmation)")
+    parser.add_argument("--recipe", choices=sorted(RECIPES), default=DEFAULT_RECIPE,
+                        help="the statistics of the discrepancy (phri calibrate --recipe; "
+                             "default %(default)s)")
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
+    recipe = RECIPES[args.recipe]
 
     design = load_design(args.protocol)
     recorded_ranges = np.asarray(design.interaction.reference_ranges, dtype=float)
     fitted_logs = recorded_study(args.fitted).trial_logs
     held_logs = recorded_study(args.held_out).trial_logs
-    fitted_target = make_target(fitted_logs, recorded_ranges)
-    held_target = make_target(held_logs, recorded_ranges)
+    fitted_target = make_target(fitted_logs, recorded_ranges, recipe=recipe)
+    held_target = make_target(held_logs, recorded_ranges, recipe=recipe)
     table = load_population(args.population).to_table()
     ranges = {task: feature_ranges(args.protocol, task) for task, _ in fitted_target.cells}
     with TrialPool(args.protocol, jobs=args.jobs) as pool:
@@ -86,9 +97,11 @@ def main() -> None:
     held_cells = _cell_means(held_logs, recorded)
     fitted_cells = _cell_means(fitted_logs, recorded)
     print("cell, statistic: fitted people / held-out people / simulated "
-          "(the last two statistics are reported, not fitted)")
+          f"(recipe {recipe.name}; the statistics after the weights' path are reported, "
+          "not fitted)")
     for cell in fitted_target.cells:
-        for name in (*fitted_names(fitted_logs[0].feature_names), *REPORTED):
+        fitted = fitted_names(fitted_logs[0].feature_names, recipe)
+        for name in (*fitted, *(r for r in REPORTED if r not in fitted)):
             print(f"{cell[0]:>11} {cell[1]:>13} {name:>15}: "
                   f"{_mean(fitted_cells[cell][name]):7.2f} "
                   f"{_mean(held_cells[cell][name]):7.2f} {_mean(sim_cells[cell][name]):7.2f}")

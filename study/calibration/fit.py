@@ -8,9 +8,10 @@ strategy). It never looks at the paper's measures of the final outcome or its st
 which stay held out for validation.
 
 Procedure (``calibrate``), seeded and resumable:
-1. search: optuna's TPE sampler proposes candidates for the parameters of ``SEARCH_SPACE``
-   (the rest keep ``FIXED``); each is scored on a small, fixed set of simulated trials
-   (``screen_participants`` people x every cell); every candidate sees the same people and
+1. search: optuna's TPE sampler proposes candidates for the parameters of the recipe's
+   search (``RECIPES``; ``SEARCH_SPACE`` in the default one; the rest keep ``FIXED``);
+   each is scored on a small, fixed set of simulated trials (``screen_participants``
+   people x every cell); every candidate sees the same people and
    noise draws (common random numbers), so differences between candidates are theirs;
 2. confirm: the ``finalists`` best candidates, and the ``start`` candidate when one was
    given, are scored again on ``confirm_participants`` other people, and the best of those
@@ -48,7 +49,8 @@ FITTED_STATISTICS = ("onset", "last", "updates", "bouts", "push_length", "pause"
                      "interaction", "cup_share", "step")
 MISSING_PENALTY = 9.0  # a statistic 3 sd off
 SD_FLOOR = {"onset": 0.3, "last": 0.5, "updates": 2.0, "bouts": 0.5, "push_length": 0.2,
-            "pause": 0.3, "interaction": 0.2, "cup_share": 0.05, "step": 0.03}
+            "pause": 0.3, "interaction": 0.2, "cup_share": 0.05, "step": 0.03,
+            "at_clip": 0.05, "moving_step": 0.03}
 THETA_SD_FLOOR = 0.1
 
 
@@ -107,6 +109,37 @@ FIXED: dict[str, float] = {
 }
 
 
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """What one kind of calibration fits and searches: the per-cell statistics it compares
+    (with the weights' path at ``PATH_TIMES``, always) and the parameters it searches; a
+    population file's header names its recipe, so its rerun is the same fit."""
+
+    name: str
+    statistics: tuple[str, ...]
+    search: Mapping[str, SearchParameter]
+    fitted_text: str  # the header's words for ``statistics``
+
+
+RECIPES: dict[str, Recipe] = {recipe.name: recipe for recipe in (
+    # The shipped fits: update size as the median |dtheta|_1 of all updates.
+    Recipe("step", FITTED_STATISTICS, SEARCH_SPACE,
+           "the size of an update"),
+    # The recorded people go on pushing once a weight is at its clip (58% of the task-1
+    # one-at-a-time updates change nothing), which ``step``'s median reads as small
+    # updates: this recipe fits the share of updates made at the clip and the size of those
+    # that moved a weight instead, and searches the person's overshoot, the mechanism in
+    # the model that pushes on past theta*.
+    Recipe("clip", (*(s for s in FITTED_STATISTICS if s != "step"), "at_clip", "moving_step"),
+           {**SEARCH_SPACE, "overshoot": SearchParameter(0.0, 1.5)},
+           "the share of updates made with a weight at its clip, the size of the updates "
+           "that moved a weight"),
+)}
+DEFAULT_RECIPE = "step"
+
+
 @dataclass(frozen=True)
 class TrialJob:
     """One simulated trial of a calibration: the cell, the simulated participant and the
@@ -146,9 +179,10 @@ class Target:
         return tuple(sorted(self.means))
 
 
-def fitted_names(feature_names: Sequence[str]) -> tuple[str, ...]:
+def fitted_names(feature_names: Sequence[str], recipe: Recipe = RECIPES[DEFAULT_RECIPE]
+                 ) -> tuple[str, ...]:
     path = tuple(f"theta_{f}@{t:g}" for t in PATH_TIMES for f in feature_names)
-    return (*FITTED_STATISTICS, *path)
+    return (*recipe.statistics, *path)
 
 
 def _nan_stats(values: np.ndarray) -> tuple[float, float]:
@@ -201,11 +235,13 @@ def budget_spreads(logs: Sequence[TrialLog]) -> dict[str, float]:
             "budget_trial_log_sd": within}
 
 
-def make_target(logs: Sequence[TrialLog], ranges: Sequence[float]) -> Target:
-    """The ``Target`` of recorded trials whose robot normalised with ``ranges`` (F,)."""
+def make_target(logs: Sequence[TrialLog], ranges: Sequence[float], *,
+                recipe: Recipe = RECIPES[DEFAULT_RECIPE]) -> Target:
+    """The ``Target`` of recorded trials whose robot normalised with ``ranges`` (F,): the
+    cell means and sds of ``recipe``'s statistics."""
     if not logs:
         raise ValueError("no recorded trials to calibrate on")
-    names = fitted_names(logs[0].feature_names)
+    names = fitted_names(logs[0].feature_names, recipe)
     means, sds, counts = {}, {}, {}
     for key, cell in cell_summaries(logs, ranges).items():
         stats = {name: _nan_stats(cell[name]) for name in names}
@@ -274,18 +310,20 @@ class CalibrationResult:
     total_seconds: float = 0.0
 
 
-def start_values(values: Mapping[str, float]) -> dict[str, float]:
-    """The ``SEARCH_SPACE`` entries of ``values``, each clipped to its search interval."""
+def start_values(values: Mapping[str, float],
+                 search: Mapping[str, SearchParameter] = SEARCH_SPACE) -> dict[str, float]:
+    """The ``search`` entries of ``values``, each clipped to its search interval."""
     return {name: min(max(float(values[name]), p.lower), p.upper)
-            for name, p in SEARCH_SPACE.items() if name in values}
+            for name, p in search.items() if name in values}
 
 
-def _is_start(trial, start: Mapping[str, float] | None) -> bool:
+def _is_start(trial, start: Mapping[str, float] | None,
+              search: Mapping[str, SearchParameter] = SEARCH_SPACE) -> bool:
     """Whether ``trial`` is the candidate ``start`` was scored as (marked when enqueued; in
     a study stored before the mark, the first trial with exactly those values)."""
     if trial.user_attrs.get("start"):
         return True
-    return bool(start) and trial.number == 0 and trial.params == start_values(start)
+    return bool(start) and trial.number == 0 and trial.params == start_values(start, search)
 
 
 def _sampler(seed: int, number: int):
@@ -295,21 +333,23 @@ def _sampler(seed: int, number: int):
     return optuna.samplers.TPESampler(seed=int(key), n_startup_trials=12, multivariate=True)
 
 
-def _suggest(trial) -> dict[str, float]:
+def _suggest(trial, search: Mapping[str, SearchParameter]) -> dict[str, float]:
     return {name: trial.suggest_float(name, p.lower, p.upper, log=p.log)
-            for name, p in SEARCH_SPACE.items()}
+            for name, p in search.items()}
 
 
 def calibrate(target: Target, simulate: Simulate, ranges: Mapping[str, Sequence[float]], *,
               storage: str, study_name: str, seed: int = 0, candidates: int = 60,
               screen_participants: int = 3, finalists: int = 4, confirm_participants: int = 6,
               start: Mapping[str, float] | None = None,
+              search: Mapping[str, SearchParameter] = SEARCH_SPACE,
               progress: Callable[[str, int, int], None] | None = None) -> CalibrationResult:
     """Fit the population to ``target`` (module docstring). ``simulate(table, jobs)`` runs
     trials with the population table; ``ranges``: task -> (F,) simulated ranges;
     ``storage``: an optuna storage URL (``sqlite:///FILE``), ``study_name`` within it;
-    ``start``: values of ``SEARCH_SPACE`` parameters scored as the first candidate of a new
+    ``start``: values of the ``search`` parameters scored as the first candidate of a new
     study (clipped to their intervals; the others drawn), e.g. a population fitted before;
+    ``search``: the parameters searched (the target's ``Recipe.search``);
     ``progress(stage, done, total)`` is called after each scored candidate."""
     import time
 
@@ -333,12 +373,12 @@ def calibrate(target: Target, simulate: Simulate, ranges: Mapping[str, Sequence[
         started = now
 
     if start and not study.trials:
-        study.enqueue_trial(start_values(start), user_attrs={"start": True})
+        study.enqueue_trial(start_values(start, search), user_attrs={"start": True})
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     for number in range(len(done), candidates):
         study.sampler = _sampler(seed, number)
         trial = study.ask()
-        values = _suggest(trial)
+        values = _suggest(trial, search)
         logs = simulate(candidate_table(values, measured=target.spreads), screen)
         trials_run += len(screen)
         study.tell(trial, discrepancy(target, logs, ranges))
@@ -351,7 +391,7 @@ def calibrate(target: Target, simulate: Simulate, ranges: Mapping[str, Sequence[
     # The start (the fit it continues) is confirmed beside the finalists on the same people,
     # so the result beats it there or is it: the best of many noisy screen scores is
     # optimistic, and a finalist could otherwise replace a better start by noise alone.
-    incumbent = [t for t in complete[finalists:] if _is_start(t, start)][:1]
+    incumbent = [t for t in complete[finalists:] if _is_start(t, start, search)][:1]
     best = best + incumbent
     scored = []
     for k, trial in enumerate(best):

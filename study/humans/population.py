@@ -101,6 +101,9 @@ POPULATION_PARAMETERS: dict[str, ParameterInfo] = {
     "position_margin": ParameterInfo(1e-4, 1.0, "m of hand error they tolerate"),
     "tilt_margin": ParameterInfo(1e-4, 3.0, "rad of excess cup tilt they tolerate"),
     "horizontal_weight": ParameterInfo(0.0, 1.0, "share of horizontal error pushed against"),
+    # what they want: theta*'s plan, or beyond it
+    "overshoot": ParameterInfo(0.0, 3.0, "share of theta*'s change from the opening plan "
+                                         "they want beyond it (0: theta*'s plan)"),
 }
 
 
@@ -153,6 +156,7 @@ class PopulationModel:
     position_margin: float = 0.03
     tilt_margin: float = 0.12
     horizontal_weight: float = 0.1
+    overshoot: float = 0.0
 
     def __post_init__(self) -> None:
         for name in POPULATION_PARAMETERS:
@@ -197,6 +201,7 @@ class PopulationModel:
             position_margin=self.position_margin,
             tilt_margin=self.tilt_margin,
             horizontal_weight=self.horizontal_weight,
+            overshoot=self.overshoot,
         )
 
     def for_trial(self, person: PersonParameters, rng: np.random.Generator

@@ -54,7 +54,7 @@ _PLAN_SAMPLE_PERIOD = 0.25  # s between the opening plan's poses the person comp
 
 _NONNEGATIVE = ("force_gain", "torque_gain", "max_force", "max_torque", "noise_force",
                 "noise_torque", "bias", "reaction_delay", "horizontal_weight", "onset",
-                "pause", "lookahead", "perception_delay", "ramp_time")
+                "pause", "lookahead", "perception_delay", "ramp_time", "overshoot")
 _SHARES = ("undo", "grip", "isolation")  # in [0, 1]
 _POSITIVE = ("position_margin", "tilt_margin", "noise_correlation_time", "decision_period",
              "push_duration", "bout_shape", "budget")
@@ -110,6 +110,13 @@ class PersonParameters:
     a pure translation or a pure turn, 0: a bare force or torque; isolation (0-1):
     what they do when told the robot learns one aspect per push (``told``): the grip closes
     this share of its gap to 1 and both couplings shrink by it.
+    Target: overshoot (>= 0): what they want of an aspect that was wrong on the robot's
+    opening plan lies beyond the plan of theta*, by this share of how far theta*'s plan is
+    from the opening one, pose by pose: height target p* + overshoot (p* - p_open) and tilt
+    target max(0, tilt* + overshoot (tilt* - tilt_open)). 0: theta*'s plan is what they
+    want, so they stop once the robot plans it; above 0 they push on at theta*, where the
+    learner clips the weight (the recorded people made 57-62% of their one-at-a-time
+    updates with a weight already at its clip, ``study.calibration.summaries.at_clip``).
     """
 
     force_gain: float = 400.0
@@ -139,6 +146,7 @@ class PersonParameters:
     grip: float = 0.0
     isolation: float = 0.0
     bout_shape: float = 1.0
+    overshoot: float = 0.0
 
     def __post_init__(self) -> None:
         for name in _NONNEGATIVE:
@@ -286,8 +294,9 @@ class SimulatedHuman:
         times = np.arange(desired.times[0], desired.times[-1] + params.decision_period,
                           params.decision_period)
         self._grid_start = float(times[0])
-        self._desired_position, self._desired_axis = self._poses(desired, times)
-        self._desired_tilt = [_tilt(axis) for axis in self._desired_axis]  # per grid point
+        self._grid_times = times
+        self._desired_position, desired_axes = self._poses(desired, times)
+        self._desired_tilt = [_tilt(axis) for axis in desired_axes]  # per grid point
         self._person = np.asarray(scene.person_position, dtype=float)
         self._axis_weights = np.array([params.horizontal_weight, params.horizontal_weight, 1.0])
         self._noise = np.zeros(6)
@@ -326,10 +335,23 @@ class SimulatedHuman:
         whatever the state, so a simulation may run the cycles up to it in one go."""
         return self._next_decision
 
-    def desired_pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Desired hand position (3,) and cup axis (3,) at time t."""
+    def _desired_at(self, t: float) -> tuple[np.ndarray, float]:
+        """What they want at time t: hand position (3,) and cup tilt (rad), ``overshoot``
+        included once they have seen the opening plan."""
         k = self._grid_index(t)
-        return self._desired_position[k], self._desired_axis[k]
+        return self._desired_position[k], self._desired_tilt[k]
+
+    def _overshoot_targets(self, opening: Trajectory) -> None:
+        """Move the targets of the aspects wrong on ``opening`` (``intended``) beyond
+        theta*'s plan by ``overshoot`` (``PersonParameters``), on the decision grid."""
+        shift = self.params.overshoot
+        positions, axes = self._poses(opening, self._grid_times)
+        if "height" in self.intended:
+            self._desired_position = self._desired_position + shift * (
+                self._desired_position - positions)
+        if "tilt" in self.intended:
+            self._desired_tilt = [max(0.0, tilt + shift * (tilt - _tilt(axis)))
+                                  for tilt, axis in zip(self._desired_tilt, axes, strict=True)]
 
     def _grid_index(self, t: float) -> int:
         k = round((t - self._grid_start) / self.params.decision_period)
@@ -381,9 +403,9 @@ class SimulatedHuman:
         errors = np.empty((ahead.size, 3))
         excess = np.empty(ahead.size)
         for row, k in enumerate(ahead):
-            desired_position, desired_axis = self.desired_pose(float(times[k]))
+            desired_position, desired_tilt = self._desired_at(float(times[k]))
             errors[row] = (desired_position - positions[k]) * self._axis_weights
-            excess[row] = max(0.0, _tilt(axes[k]) - _tilt(desired_axis))
+            excess[row] = max(0.0, _tilt(axes[k]) - desired_tilt)
         worst = axes[ahead[int(np.argmax(excess))]] if excess.max() > 0 else (
             state.ee_rotation @ self.scene.cup_axis)
         return errors.mean(axis=0), float(excess.mean()), _towards_upright(worst)
@@ -427,10 +449,10 @@ class SimulatedHuman:
         positions, axes = self._poses(plan, times)
         height = tilt = 0.0
         for t, position, axis in zip(times, positions, axes, strict=True):
-            desired_position, desired_axis = self.desired_pose(float(t))
+            desired_position, desired_tilt = self._desired_at(float(t))
             error = (desired_position - position) * self._axis_weights
             height = max(height, math.sqrt(float(error @ error)))
-            tilt = max(tilt, _tilt(axis) - _tilt(desired_axis))
+            tilt = max(tilt, _tilt(axis) - desired_tilt)
         wrong = {"height": height > self.params.position_margin,
                  "tilt": tilt > self.params.tilt_margin}
         return tuple(a for a in ASPECTS if wrong[a])
@@ -517,6 +539,8 @@ class SimulatedHuman:
         p = self.params
         if self.intended is None:
             self.intended = self.wrong_on(plan)
+            if p.overshoot > 0:
+                self._overshoot_targets(plan)
         self._next_decision = t + p.decision_period - 1e-9
         self._plan = plan
         self._advance_noise()

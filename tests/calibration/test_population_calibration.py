@@ -121,3 +121,22 @@ def test_the_start_is_confirmed_beside_the_finalists(tmp_path):
     assert result.discrepancy == min(c for _, _, c in result.finalists)
     # without a start: the finalists only
     assert len(run("none.db", None, candidates=3).finalists) == 2
+
+
+def test_the_clip_recipe_fits_the_clip_statistics_and_searches_the_overshoot(tmp_path):
+    from study.calibration.fit import DEFAULT_RECIPE, RECIPES
+
+    clip, step = RECIPES["clip"], RECIPES[DEFAULT_RECIPE]
+    logs = _fake_simulate(candidate_table(TRUE), trial_jobs(CELLS, 6))
+    target = make_target(logs, (1.0, 1.0), recipe=clip)
+    cell = target.means[("one_feature", "all_at_once")]
+    assert "step" not in cell and {"at_clip", "moving_step"} <= cell.keys()
+    assert "step" in make_target(logs, (1.0, 1.0)).means[("one_feature", "all_at_once")]
+    # the fake's table weight rises to 0.5 in 25 equal steps, never at its clip
+    assert cell["at_clip"] == 0.0 and cell["moving_step"] == pytest.approx(0.02)
+    assert set(clip.search) - set(step.search) == {"overshoot"}
+    result = calibrate(target, _fake_simulate, RANGES, storage=f"sqlite:///{tmp_path}/r.db",
+                       study_name="population", seed=0, candidates=3, screen_participants=2,
+                       finalists=1, confirm_participants=2, search=clip.search)
+    assert set(result.values) == set(clip.search)
+    assert result.population.overshoot == result.values["overshoot"]

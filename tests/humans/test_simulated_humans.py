@@ -456,3 +456,34 @@ def test_push_errors_grow_with_the_push_and_a_push_does_not_overshoot(scene):
     # the push ends (after the reaction delay) without ever pulling the hand up
     assert not person.pushing and person.act(t, _state(scene, below, t), plan)[2] <= 0
     assert t < 0.5 + person.params.reaction_delay + 0.02
+
+
+def test_with_overshoot_they_push_on_once_the_robot_plans_theta_star(scene):
+    """They want the hand lower than theta*'s plan, by ``overshoot`` of how much lower
+    theta*'s plan is than the opening plan: on theta*'s plan, a person with overshoot 0 is
+    satisfied and one with overshoot 1 pushes down on (what made the recorded people push
+    with the table weight at its clip). Only the aspect that was wrong moves."""
+    home, low = np.array(scene.home), _lowered_home(scene, drop=0.05)
+    desired, opening = _still(scene, low), _still(scene, home)
+    drop = hand_pose(scene, low)[0][2] - hand_pose(scene, home)[0][2]  # about -0.05 m
+    for overshoot, pushes in ((0.0, False), (1.0, True)):
+        person = _person(scene, desired, overshoot=overshoot, position_margin=0.02)
+        person.act(0.0, _state(scene, home), opening)  # they see the opening plan first
+        assert person.intended == ("height",)
+        target, _ = person._desired_at(1.0)
+        np.testing.assert_allclose(target, hand_pose(scene, low)[0] + overshoot * (
+            hand_pose(scene, low)[0] - hand_pose(scene, home)[0]), atol=1e-9)
+        wrenches = _drive(person, scene, low, 1.0, t0=0.01)  # the robot plans theta*
+        assert bool(np.any(wrenches[:, 2] < 0)) is pushes
+        if pushes:  # the error they push against is overshoot x the drop
+            force = wrenches[-1, 2]
+            params = person.params
+            assert force == pytest.approx(max(params.force_gain * overshoot * drop,
+                                              -params.max_force), rel=0.05)
+    # the cup's tilt was right on the opening plan, so its target stays theta*'s
+    plain, shifted = (_person(scene, desired, overshoot=o) for o in (0.0, 2.0))
+    for person in (plain, shifted):
+        person.act(0.0, _state(scene, home), opening)
+    assert shifted._desired_at(1.0)[1] == plain._desired_at(1.0)[1]
+    with pytest.raises(ValueError, match="overshoot"):
+        PersonParameters(overshoot=-0.1)
