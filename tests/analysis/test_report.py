@@ -302,10 +302,9 @@ def test_phri_figures_paper_regenerates_every_figure(tmp_path, capsys):
     assert sorted(p.stat().st_mtime_ns for p in (out / "sessions").rglob("*.mcap")) == before
 
 
-def test_unscored_questionnaire_is_said_and_protocol_option_scores_it(recorded, tmp_path):
-    """When the protocol named by the sessions has changed since recording, the loader does
-    not trust its questionnaire: the report says so (and drops Table 1 and the scale), and
-    ``--protocol`` scores the answers with a given file."""
+def _protocol_changed_since(recorded, tmp_path) -> Path:
+    """A copy of the recorded sessions whose protocol file changed since recording (as far
+    as their manifests know)."""
     import shutil
 
     root, _ = recorded
@@ -315,14 +314,21 @@ def test_unscored_questionnaire_is_said_and_protocol_option_scores_it(recorded, 
         manifest = json.loads(manifest_path.read_text())
         manifest["protocol"]["sha256"] = "f" * 64  # as if the protocol file changed since
         manifest_path.write_text(json.dumps(manifest))
-    out = tmp_path / "report"
-    with warnings.catch_warnings(record=True):
-        warnings.simplefilter("always")
-        assert main(["report", str(copy), "--out", str(out), "--protocol", str(PROTOCOL)]) == 0
-    parsed = assert_self_contained(out / "index.html")
-    assert "table1" in parsed.tables and "reliability" in parsed.tables
-    table1 = out / "figures" / "table1_questionnaire.png"
-    assert table1.is_file()
+    return copy
+
+
+def test_unscored_questionnaire_is_said(recorded, tmp_path):
+    """When the protocol named by the sessions has changed since recording, the loader does
+    not trust its questionnaire: the report says so, drops Table 1 and the scale, and
+    removes the Table 1 of an earlier run."""
+    copy, out = _protocol_changed_since(recorded, tmp_path), tmp_path / "report"
+    from study.outputs import OUTPUTS_MANIFEST
+
+    table1 = out / "figures" / "table1_questionnaire.png"  # as an earlier, scored run left it
+    table1.parent.mkdir(parents=True)
+    table1.write_bytes(b"an earlier run's Table 1")
+    (out / OUTPUTS_MANIFEST).write_text(json.dumps(
+        {"files": ["figures/table1_questionnaire.png"]}), encoding="utf-8")
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
         assert main(["report", str(copy), "--out", str(out)]) == 0
@@ -330,6 +336,17 @@ def test_unscored_questionnaire_is_said_and_protocol_option_scores_it(recorded, 
     assert "not scored" in text and "--protocol" in text
     assert "table1" not in parse(out / "index.html").tables
     assert not table1.exists()  # the Table 1 of the earlier run no longer lies around
+
+
+@pytest.mark.slow  # about 15 s, a second report
+def test_the_protocol_option_scores_an_unscored_questionnaire(recorded, tmp_path):
+    copy, out = _protocol_changed_since(recorded, tmp_path), tmp_path / "report"
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        assert main(["report", str(copy), "--out", str(out), "--protocol", str(PROTOCOL)]) == 0
+    parsed = assert_self_contained(out / "index.html")
+    assert "table1" in parsed.tables and "reliability" in parsed.tables
+    assert (out / "figures" / "table1_questionnaire.png").is_file()
 
 
 @pytest.mark.slow  # about 30 s; test_figures.py writes every paper figure
