@@ -33,7 +33,7 @@ def test_the_default_protocol_simulates_the_fitted_people():
     design = load_design(PROTOCOL)
     assert isinstance(design.population, PopulationModel)
     assert design.population != PopulationModel()  # not the uncalibrated defaults
-    fitted = ROOT / "study" / "humans" / "populations" / "hri2018-fitted.toml"
+    fitted = ROOT / "study" / "humans" / "populations" / "hri2018-fitted-round3.toml"
     assert design.population == load_population(fitted)
     assert "phri calibrate" in fitted.read_text(encoding="utf-8")  # says how it was fitted
     assert design.answer_model is not None
@@ -45,7 +45,8 @@ def test_every_shipped_population_loads_and_says_how_it_was_fitted():
     from study.humans.population import BUNDLED
 
     files = sorted(BUNDLED.glob("*.toml"))
-    assert {f.stem for f in files} >= {"hri2018-fitted", "hri2018-fitted-budget"}
+    assert {f.stem for f in files} >= {"hri2018-fitted", "hri2018-fitted-budget",
+                                       "hri2018-fitted-round3"}
     for path in files:
         text = path.read_text(encoding="utf-8")
         assert "phri calibrate" in text and "Rerun:" in text, path
@@ -56,6 +57,12 @@ def test_every_shipped_population_loads_and_says_how_it_was_fitted():
     assert (budget.budget_log_sd, budget.budget_trial_log_sd) == pytest.approx((0.449, 0.430),
                                                                                abs=1e-3)
     assert load_population(BUNDLED / "hri2018-fitted.toml").budget_median == float("inf")
+    # the third round kept its start, hri2018-fitted, with the budget at the search's edge
+    third, first = (load_population(BUNDLED / f"{name}.toml")
+                    for name in ("hri2018-fitted-round3", "hri2018-fitted"))
+    assert third.budget_median == 10.0 and third.overshoot == 0.0
+    assert third.onset_median == pytest.approx(first.onset_median, rel=1e-3)
+    assert "--recipe clip" in (BUNDLED / "hri2018-fitted-round3.toml").read_text("utf-8")
 
 
 def test_a_copied_protocol_still_finds_the_shipped_population(tmp_path):

@@ -2,12 +2,12 @@
 simulated study of the default protocol should reproduce at least 9 of the paper's 12
 findings and the real study's DotFinal cell means within 0.2 (``phri scorecard``).
 
-The committed population does not yet: over seeds 1-5 it reproduces 9-11 findings (11, 11,
-11, 11, 9) and its task-2 all-at-once DotFinal cell ranges from 0.91 to 1.58 against the
-real 1.40, within 0.2 in 2 of the 5 seeds (README, "Simulated participants against real
-ones": on our arm a downward push on task 2 also unteaches the cup). On this test's seed
-101 it reproduces 11, with that cell at 1.04. The test is a
-strict xfail so that it fails loudly once a model passes and the marker must go."""
+The default population (hri2018-fitted-round3) passes on 4 of the fresh seeds 28-32 but
+not on this test's seed 101: 11 findings, and its task-2 all-at-once DotFinal cell is 0.91
+against the real 1.40 (README, "A third round": on our arm a downward push on task 2 also
+unteaches the cup, and that cell varies from seed to seed). The earlier default,
+hri2018-fitted, reproduced 11 here with that cell at 1.04. The test is a strict xfail so
+that it fails loudly once a model passes and the marker must go."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ PROTOCOL = Path(__file__).resolve().parents[2] / "protocol" / "hri2018.toml"
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="on our arm a task-2 table push under all-at-once also "
                    "unteaches the cup, so that DotFinal cell (real 1.40) is low: within 0.2 in "
-                   "2 of seeds 1-5, 1.04 here; see the README")
+                   "4 of seeds 28-32, 0.91 here; see the README")
 def test_calibrated_people_reproduce_the_papers_findings(tmp_path):
     out = simulate_study(load_design(PROTOCOL), participants=12, out=tmp_path / "study",
                          seed=101, jobs=2, progress=False)
