@@ -109,8 +109,6 @@ FIXED: dict[str, float] = {
 }
 
 
-
-
 @dataclass(frozen=True)
 class Recipe:
     """What one kind of calibration fits and searches: the per-cell statistics it compares

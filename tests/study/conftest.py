@@ -20,7 +20,7 @@ def quick_protocol(folder: Path) -> Path:
                      ('range_source = "calibrate"', 'range_source = "given"'),
                      # the toolkit's default people: the calibrated ones push a few-second
                      # trial hard enough to trip the arm's speed limit now and then
-                     ('[simulated_participants]\npopulation = "hri2018-fitted"\n', "")):
+                     ('[simulated_participants]\npopulation = "hri2018-fitted-round3"\n', "")):
         assert old in text, old
         text = text.replace(old, new)
     path = folder / "quick.toml"
