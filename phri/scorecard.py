@@ -1,6 +1,10 @@
-"""``phri scorecard SESSIONS``: how many of the HRI 2018 study's twelve findings a recorded
-(or simulated) study reproduces, and how close its DotFinal cell means are to the real
-study's (``analysis.scorecard``)."""
+"""``phri scorecard SESSIONS [SESSIONS ...]``: how many of the HRI 2018 study's twelve
+findings a recorded (or simulated) study reproduces, and how close its DotFinal cell means
+are to the real study's (``analysis.scorecard``).
+
+Several folders (e.g. one simulated study per seed) are scored one by one, and the run
+passes only when every one of them does; ``--real`` pools their trials for the comparison
+with real people (the figure and the table of cell means)."""
 
 from __future__ import annotations
 
@@ -16,21 +20,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "scorecard", help="count the paper's findings a study reproduces",
         description="Score a study against the HRI 2018 paper's 12 findings and the real "
         "study's DotFinal cell means. Exit code 1 when fewer than --min-findings reproduce or "
-        "a DotFinal cell is more than --tolerance from the real study's.",
+        "a DotFinal cell is more than --tolerance from the real study's, in any of the "
+        "sessions folders.",
         **with_examples("phri scorecard sessions/sim-seed3 --min-findings 9 --tolerance 0.2",
                         "phri scorecard sessions/sim-seed3 --real sessions/hri2018 "
-                        "--out reports/people"))
-    parser.add_argument("sessions", type=Path, help="sessions folder")
+                        "--out reports/people",
+                        "phri scorecard sessions/sim-seed1 sessions/sim-seed2 "
+                        "sessions/sim-seed3 --real sessions/hri2018 --out reports/people"))
+    parser.add_argument("sessions", type=Path, nargs="+",
+                        help="sessions folder(s); each is scored on its own")
     parser.add_argument("--min-findings", type=int, default=9,
                         help="findings needed to pass (default 9 of 12)")
     parser.add_argument("--tolerance", type=float, default=0.2,
                         help="largest |simulated - real| DotFinal cell mean (default 0.2)")
     parser.add_argument("--out", type=Path, default=None,
-                        help="folder for scorecard.csv and dotfinal_cells.csv")
+                        help="folder for scorecard.csv and dotfinal_cells.csv (one row per "
+                             "sessions folder and finding / cell)")
     parser.add_argument("--real", type=Path, default=None,
                         help="recorded sessions of real people: with --out, also write "
-                             "people.png/.pdf (simulated against real distributions) and "
-                             "people_means.csv/.md")
+                             "people.png/.pdf (simulated against real distributions, the "
+                             "sessions folders pooled) and people_means.csv/.md")
     parser.add_argument("--protocol", type=Path, default=Path("protocol/hri2018.toml"),
                         help="protocol of the simulated sessions, for its feature ranges "
                              "(default protocol/hri2018.toml)")
@@ -38,35 +47,53 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import pandas as pd
+
     from analysis.scorecard import score_sessions
+    from study.outputs import staged_outputs
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        score = score_sessions(args.sessions, tolerance=args.tolerance)
-    for row in score.findings.itertuples():
-        mark = "yes" if row.reproduced else "NO "
-        print(f"{mark}  {row.description:<62} {row.detail}")
-    print(f"{score.reproduced} of {len(score.findings)} findings reproduced")
-    for row in score.dotfinal.itertuples():
-        print(f"DotFinal {row.task:<12} {row.strategy:<14} simulated {row.simulated:.3f}  "
-              f"real {row.real:.2f}  {'within' if row.within else 'OUTSIDE'} "
-              f"{args.tolerance:g}")
+    if args.real is not None and args.out is None:
+        raise ValueError("--real needs --out (the folder for the figure and table)")
+    if len(set(args.sessions)) != len(args.sessions):
+        raise ValueError(f"a sessions folder is named twice: {[str(s) for s in args.sessions]}")
+    scores = {}
+    for sessions in args.sessions:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            scores[sessions] = score = score_sessions(sessions, tolerance=args.tolerance)
+        if len(args.sessions) > 1:
+            print(f"== {sessions}")
+        for row in score.findings.itertuples():
+            mark = "yes" if row.reproduced else "NO "
+            print(f"{mark}  {row.description:<62} {row.detail}")
+        print(f"{score.reproduced} of {len(score.findings)} findings reproduced")
+        for row in score.dotfinal.itertuples():
+            print(f"DotFinal {row.task:<12} {row.strategy:<14} simulated {row.simulated:.3f}  "
+                  f"real {row.real:.2f}  {'within' if row.within else 'OUTSIDE'} "
+                  f"{args.tolerance:g}")
+        print("PASS" if score.passes(min_findings=args.min_findings) else "FAIL")
+    passed = [s for s, score in scores.items() if score.passes(min_findings=args.min_findings)]
+    if len(args.sessions) > 1:
+        print(f"== {len(passed)} of {len(scores)} sessions folders pass")
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        score.findings.to_csv(args.out / "scorecard.csv", index=False)
-        score.dotfinal.to_csv(args.out / "dotfinal_cells.csv", index=False)
-    if args.real is not None:
-        if args.out is None:
-            raise ValueError("--real needs --out (the folder for the figure and table)")
-        write_comparison(args.sessions, args.real, args.protocol, args.out)
-    passed = score.passes(min_findings=args.min_findings)
-    print("PASS" if passed else "FAIL")
-    return 0 if passed else 1
+        def labelled(name: str) -> pd.DataFrame:
+            return pd.concat([getattr(score, name).assign(sessions=str(sessions))
+                              .loc[:, lambda d: ["sessions", *d.columns[:-1]]]
+                              for sessions, score in scores.items()], ignore_index=True)
+
+        with staged_outputs(args.out) as outputs:
+            labelled("findings").to_csv(outputs.folder / "scorecard.csv", index=False)
+            labelled("dotfinal").to_csv(outputs.folder / "dotfinal_cells.csv", index=False)
+            if args.real is not None:
+                write_comparison(args.sessions, args.real, args.protocol, outputs.folder)
+    return 0 if len(passed) == len(scores) else 1
 
 
-def write_comparison(simulated: Path, real: Path, protocol: Path, out: Path) -> None:
+def write_comparison(simulated: Path | list[Path], real: Path, protocol: Path,
+                     out: Path) -> None:
     """people.png/.pdf and people_means.csv/.md: simulated against real trials (the real
-    robot's feature ranges are the protocol's [interaction] reference_ranges)."""
+    robot's feature ranges are the protocol's [interaction] reference_ranges). Several
+    simulated sessions folders are pooled: each trial counts once, whichever folder."""
     import pandas as pd
 
     from analysis.figures.people import (
@@ -74,6 +101,7 @@ def write_comparison(simulated: Path, real: Path, protocol: Path, out: Path) -> 
         CROSSTALK,
         FITTED,
         HELD_OUT,
+        LOWEST,
         comparison_table,
         people_figure,
         people_frame,
@@ -87,7 +115,8 @@ def write_comparison(simulated: Path, real: Path, protocol: Path, out: Path) -> 
     design = load_design(protocol)
     if design.interaction.reference_ranges is None:
         raise ValueError(f"{protocol}: no [interaction] reference_ranges for the real robot")
-    sim_logs = load_sessions(simulated).trial_logs
+    folders = [simulated] if isinstance(simulated, Path) else list(simulated)
+    sim_logs = [log for folder in folders for log in load_sessions(folder).trial_logs]
     real_logs = load_sessions(real).trial_logs
     tasks = {str(log.meta["task"]) for log in [*sim_logs, *real_logs]}
     sim_ranges = {task: task_world(design, task).ranges() for task in tasks}
@@ -98,6 +127,7 @@ def write_comparison(simulated: Path, real: Path, protocol: Path, out: Path) -> 
     save_figure(people_figure(frame), out, "people")
     measures = [*FITTED, *HELD_OUT] + [m for m in measure_names(design.learned_features)
                                        if m not in HELD_OUT] + list(CROSSTALK) + list(CLIPPING)
+    measures += [LOWEST.format(name) for name in design.learned_features]
     table = comparison_table(frame, measures)
     table.to_csv(out / "people_means.csv")
     (out / "people_means.md").write_text(table.round(3).to_markdown(), encoding="utf-8")

@@ -25,6 +25,9 @@ HELD_OUT = ("DotFinal", "CupAway", "TableAway")
 CROSSTALK = ("cup_per_table_push", "table_per_cup_push")
 # per trial, not fitted: updates at the weights' clip, and the size of those that moved one
 CLIPPING = ("at_clip", "moving_step")
+# per trial, not fitted: the lowest each learned weight went (theta0 included), which shows
+# the trials whose weight ran to its lower clip, e.g. a cup weight taught away by table pushes
+LOWEST = "lowest_theta_{}"
 TITLES = {"onset": "first update (s)", "last": "last update (s)", "updates": "updates",
           "bouts": "pushes", "push_length": "push length (s)",
           "pause": "rest between pushes (s)", "interaction": "interaction (s)",
@@ -41,7 +44,8 @@ CELL_LABELS = {("one_feature", "all_at_once"): "T1 AAO", ("one_feature", "one_at
 def people_frame(logs: Sequence[TrialLog], ranges: Mapping[str, Sequence[float]], *,
                  source: str) -> pd.DataFrame:
     """One row per trial: source, participant, task, strategy, the summaries (with the
-    task's feature ranges ``ranges[task]``) and the paper's measures of the trial."""
+    task's feature ranges ``ranges[task]``), the push crosstalk, the lowest value of each
+    learned weight and the paper's measures of the trial."""
     rows = []
     for log in logs:
         task, strategy = str(log.meta["task"]), str(log.meta["strategy"])
@@ -49,6 +53,9 @@ def people_frame(logs: Sequence[TrialLog], ranges: Mapping[str, Sequence[float]]
                "strategy": strategy}
         row.update(trial_summary(log, ranges[task], strategy=strategy))
         row.update(zip(CROSSTALK, push_crosstalk(log), strict=True))
+        path = np.vstack([log.theta0, log.thetas])
+        row.update({LOWEST.format(name): float(path[:, i].min())
+                    for i, name in enumerate(log.feature_names)})
         row.update(compute_measures(log))
         rows.append(row)
     return pd.DataFrame(rows)

@@ -1,5 +1,8 @@
 """``phri analyze`` on sessions recorded by the real runner and recorder (scripted trials)."""
 
+import contextlib
+import io
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -112,11 +115,19 @@ def test_analyze_missing_folder(tmp_path, capsys):
     assert "no sessions folder" in capsys.readouterr().err
 
 
-def test_scorecard_scores_recorded_sessions(sessions, tmp_path, capsys):
-    out = tmp_path / "score"
-    code = main(["scorecard", str(sessions), "--out", str(out), "--min-findings", "0",
-                 "--tolerance", "5"])
-    printed = capsys.readouterr().out
+@pytest.fixture(scope="module")
+def scored(sessions, tmp_path_factory):
+    """``phri scorecard`` of the sessions with --out: (exit code, printed, out folder)."""
+    out = tmp_path_factory.mktemp("score") / "score"
+    capture = io.StringIO()
+    with contextlib.redirect_stdout(capture):
+        code = main(["scorecard", str(sessions), "--out", str(out), "--min-findings", "0",
+                     "--tolerance", "5"])
+    return code, capture.getvalue(), out
+
+
+def test_scorecard_scores_recorded_sessions(sessions, scored):
+    code, printed, out = scored
     scorecard = pd.read_csv(out / "scorecard.csv")
     assert len(scorecard) == 12 and printed.count("\n") >= 12 + 1 + 4
     cells = pd.read_csv(out / "dotfinal_cells.csv")
@@ -126,6 +137,33 @@ def test_scorecard_scores_recorded_sessions(sessions, tmp_path, capsys):
         assert row.simulated == pytest.approx(means.loc[(row.task, row.strategy)])
     assert code == 0 and "PASS" in printed  # every cell within 5, no finding required
     assert main(["scorecard", str(sessions), "--min-findings", "13"]) == 1
+
+
+def test_scorecard_scores_each_of_several_folders(sessions, scored, tmp_path, capsys):
+    single = scored[2]
+    copy = tmp_path / "copy"
+    shutil.copytree(sessions, copy)
+    several = tmp_path / "several"
+    # 13 findings cannot be met: every folder fails, so the run does, and still writes
+    assert main(["scorecard", str(sessions), str(copy), "--out", str(several),
+                 "--min-findings", "13", "--tolerance", "5"]) == 1
+    printed = capsys.readouterr().out
+    assert printed.count("FAIL") == 2 and "0 of 2 sessions folders pass" in printed
+    for name in ("scorecard.csv", "dotfinal_cells.csv"):
+        alone, both = pd.read_csv(single / name), pd.read_csv(several / name)
+        assert list(both.columns) == list(alone.columns) and both.columns[0] == "sessions"
+        assert list(both.sessions.unique()) == [str(sessions), str(copy)]
+        for folder in (sessions, copy):  # each folder scored on its own, as when alone
+            part = both[both.sessions == str(folder)].drop(columns="sessions")
+            pd.testing.assert_frame_equal(part.reset_index(drop=True),
+                                          alone.drop(columns="sessions"))
+    # refused before anything is scored or written
+    before = (several / "scorecard.csv").read_bytes()
+    assert main(["scorecard", str(sessions), str(sessions), "--out", str(several)]) == 2
+    assert "named twice" in capsys.readouterr().err
+    assert main(["scorecard", str(sessions), "--real", str(copy)]) == 2
+    assert "--real needs --out" in capsys.readouterr().err
+    assert (several / "scorecard.csv").read_bytes() == before
 
 
 def test_calibrate_fits_the_answer_model_to_recorded_answers(sessions):

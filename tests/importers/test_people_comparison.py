@@ -1,7 +1,8 @@
 """`phri scorecard --real` (``phri.scorecard.write_comparison``) on the authors' recorded
 study: the comparison table carries the push crosstalk per cell, the per-trial means of
 ``push_crosstalk``; one participant's table-led pushes of task 2 under all-at-once, by hand
-from the weights files, agree with it."""
+from the weights files, agree with it; several simulated folders are pooled trial by
+trial."""
 
 import math
 import warnings
@@ -9,9 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 from iact_data import EXPERIMENTAL, needs_data
 
 from analysis.load import load_sessions
+from analysis.metrics import compute_measures
 from phri.scorecard import write_comparison
 from study.calibration.summaries import BOUT_GAP, MIN_PUSH_UPDATES, push_crosstalk
 from study.importers.iact_control import import_iact_control, load_pickle
@@ -34,30 +37,73 @@ def _by_hand(weights: np.ndarray) -> float:
     return float(np.mean(led)) if led else math.nan
 
 
-def test_the_comparison_table_carries_the_push_crosstalk(iact_root, tmp_path):
-    sessions = tmp_path / "sessions"
-    import_iact_control(iact_root, sessions, participants=(3,))
-    out = tmp_path / "comparison"
+@pytest.fixture(scope="module")
+def comparison(iact_root, tmp_path_factory):
+    """Participants 3 and 4 imported into two folders, compared as simulated (pooled)
+    against participant 3 as real: (people_means table, real logs, pooled logs)."""
+    root = tmp_path_factory.mktemp("comparison")
+    folders = [root / "p3", root / "p4"]
+    for participant, folder in zip((3, 4), folders, strict=True):
+        import_iact_control(iact_root, folder, participants=(participant,))
+    out = root / "out"
     out.mkdir()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        write_comparison(sessions, sessions, PROTOCOL, out)
-        logs = load_sessions(sessions).trial_logs
+        write_comparison(folders, folders[0], PROTOCOL, out)
+        real = load_sessions(folders[0]).trial_logs
+        pooled = [log for folder in folders for log in load_sessions(folder).trial_logs]
     table = pd.read_csv(out / "people_means.csv", index_col=0, header=[0, 1, 2])
+    return table, real, pooled
+
+
+def _cell(logs, task, strategy):
+    return [log for log in logs if log.meta["task"] == task and log.meta["strategy"] == strategy]
+
+
+def test_the_comparison_table_carries_the_push_crosstalk(comparison):
+    table, real, pooled = comparison
     for row, index in (("cup_per_table_push", 0), ("table_per_cup_push", 1)):
         for task, strategy in (("one_feature", "all_at_once"), ("two_feature", "all_at_once"),
                                ("two_feature", "one_at_a_time")):
-            values = [push_crosstalk(log)[index] for log in logs
-                      if log.meta["task"] == task and log.meta["strategy"] == strategy]
-            expected = np.nanmean(values) if not np.all(np.isnan(values)) else math.nan
-            for source in ("real", "simulated"):
+            for source, logs in (("real", real), ("simulated", pooled)):
+                values = [push_crosstalk(log)[index] for log in _cell(logs, task, strategy)]
+                expected = (np.nanmean(values) if not np.all(np.isnan(values))
+                            else math.nan)
                 got = table.loc[row, (task, strategy, source)]
                 assert (math.isnan(expected) and math.isnan(got)) or math.isclose(
                     got, expected, rel_tol=1e-12), (row, task, strategy, source)
     # from the authors' weights files of participant 3, task 2, all-at-once, trials 1 and 2
     by_hand = [_by_hand(load_pickle(EXPERIMENTAL / "weights" / f"weights32A{k}.p"))
                for k in (1, 2)]
-    recorded = {int(log.meta["extra"]["k"]): push_crosstalk(log)[0] for log in logs
-                if log.meta["task"] == "two_feature" and log.meta["strategy"] == "all_at_once"}
+    recorded = {int(log.meta["extra"]["k"]): push_crosstalk(log)[0]
+                for log in _cell(real, "two_feature", "all_at_once")}
     np.testing.assert_allclose([recorded[1], recorded[2]], by_hand, rtol=1e-12)
     assert by_hand[0] > 0.3 and by_hand[1] < -0.3  # one push gave cup weight, one took it
+
+
+def test_several_simulated_folders_are_pooled_trial_by_trial(comparison):
+    table, real, pooled = comparison
+    for task, strategy in (("one_feature", "all_at_once"), ("two_feature", "one_at_a_time")):
+        cell = _cell(pooled, task, strategy)
+        assert len(cell) == 4  # two trials of each of the two participants
+        dot = [compute_measures(log)["DotFinal"] for log in cell]
+        assert math.isclose(table.loc["DotFinal", (task, strategy, "simulated")],
+                            np.mean(dot), rel_tol=1e-12)
+        alone = [compute_measures(log)["DotFinal"] for log in _cell(real, task, strategy)]
+        assert math.isclose(table.loc["DotFinal", (task, strategy, "real")],
+                            np.mean(alone), rel_tol=1e-12)
+        assert not math.isclose(np.mean(dot), np.mean(alone), rel_tol=1e-6)
+
+
+def test_the_lowest_weight_of_each_trial_is_in_the_table(comparison):
+    table, real, _ = comparison
+    lowest = {}
+    for log in _cell(real, "two_feature", "all_at_once"):
+        cup = log.feature_names.index("cup")
+        lowest[int(log.meta["extra"]["k"])] = min(log.theta0[cup], log.thetas[:, cup].min())
+    # by hand from the authors' weights files of participant 3, task 2, all-at-once
+    by_hand = [min(0.0, load_pickle(EXPERIMENTAL / "weights" / f"weights32A{k}.p")[:, 1].min())
+               for k in (1, 2)]
+    np.testing.assert_allclose([lowest[1], lowest[2]], by_hand, rtol=1e-12)
+    assert math.isclose(table.loc["lowest_theta_cup", ("two_feature", "all_at_once", "real")],
+                        np.mean(by_hand), rel_tol=1e-12)
