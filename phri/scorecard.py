@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 from phri import with_examples
@@ -77,9 +78,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"== {len(passed)} of {len(scores)} sessions folders pass")
     if args.out is not None:
         def labelled(name: str) -> pd.DataFrame:
-            return pd.concat([getattr(score, name).assign(sessions=str(sessions))
-                              .loc[:, lambda d: ["sessions", *d.columns[:-1]]]
-                              for sessions, score in scores.items()], ignore_index=True)
+            """The frame ``name`` of every folder's score, under a first column sessions."""
+            frames = []
+            for sessions, score in scores.items():
+                frame = getattr(score, name).copy()
+                frame.insert(0, "sessions", str(sessions))
+                frames.append(frame)
+            return pd.concat(frames, ignore_index=True)
 
         with staged_outputs(args.out) as outputs:
             labelled("findings").to_csv(outputs.folder / "scorecard.csv", index=False)
@@ -89,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     return 0 if len(passed) == len(scores) else 1
 
 
-def write_comparison(simulated: Path | list[Path], real: Path, protocol: Path,
+def write_comparison(simulated: Sequence[Path], real: Path, protocol: Path,
                      out: Path) -> None:
     """people.png/.pdf and people_means.csv/.md: simulated against real trials (the real
     robot's feature ranges are the protocol's [interaction] reference_ranges). Several
@@ -115,8 +120,7 @@ def write_comparison(simulated: Path | list[Path], real: Path, protocol: Path,
     design = load_design(protocol)
     if design.interaction.reference_ranges is None:
         raise ValueError(f"{protocol}: no [interaction] reference_ranges for the real robot")
-    folders = [simulated] if isinstance(simulated, Path) else list(simulated)
-    sim_logs = [log for folder in folders for log in load_sessions(folder).trial_logs]
+    sim_logs = [log for folder in simulated for log in load_sessions(folder).trial_logs]
     real_logs = load_sessions(real).trial_logs
     tasks = {str(log.meta["task"]) for log in [*sim_logs, *real_logs]}
     sim_ranges = {task: task_world(design, task).ranges() for task in tasks}
