@@ -102,6 +102,7 @@ def write_comparison(simulated: Sequence[Path], real: Path, protocol: Path,
     import pandas as pd
 
     from analysis.figures.people import (
+        CHECKS,
         CLIPPING,
         CROSSTALK,
         FITTED,
@@ -131,6 +132,7 @@ def write_comparison(simulated: Sequence[Path], real: Path, protocol: Path,
     save_figure(people_figure(frame), out, "people")
     measures = [*FITTED, *HELD_OUT] + [m for m in measure_names(design.learned_features)
                                        if m not in HELD_OUT] + list(CROSSTALK) + list(CLIPPING)
+    measures += list(CHECKS)
     measures += [LOWEST.format(name) for name in design.learned_features]
     table = comparison_table(frame, measures)
     table.to_csv(out / "people_means.csv")

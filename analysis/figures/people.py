@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 
 from analysis.figures.style import paper_style
 from analysis.metrics import compute_measures
-from study.calibration.summaries import push_crosstalk, trial_summary
+from study.calibration.summaries import cup_snap, push_crosstalk, trial_summary, wrist_share
 from study.recording.trial_log import TrialLog
 
 FITTED = ("onset", "last", "updates", "bouts", "push_length", "pause", "interaction",
@@ -23,6 +23,9 @@ HELD_OUT = ("DotFinal", "CupAway", "TableAway")
 # per trial, not fitted: how much a push meant for one feature moved the other
 # (``push_crosstalk``); in the comparison table, not in the figure
 CROSSTALK = ("cup_per_table_push", "table_per_cup_push")
+# per trial, not fitted: the cup snap after the first large table update and how often a
+# push reaches the wrist joints (``cup_snap``, ``wrist_share``); in the table only
+CHECKS = ("cup_snap", "wrist_share")
 # per trial, not fitted: updates at the weights' clip, and the size of those that moved one
 CLIPPING = ("at_clip", "moving_step")
 # per trial, not fitted: the lowest each learned weight went (theta0 included), which shows
@@ -44,7 +47,8 @@ CELL_LABELS = {("one_feature", "all_at_once"): "T1 AAO", ("one_feature", "one_at
 def people_frame(logs: Sequence[TrialLog], ranges: Mapping[str, Sequence[float]], *,
                  source: str) -> pd.DataFrame:
     """One row per trial: source, participant, task, strategy, the summaries (with the
-    task's feature ranges ``ranges[task]``), the push crosstalk, the lowest value of each
+    task's feature ranges ``ranges[task]``), the push crosstalk, the cup snap and the
+    wrist share (``CHECKS``), the lowest value of each
     learned weight and the paper's measures of the trial."""
     rows = []
     for log in logs:
@@ -53,6 +57,7 @@ def people_frame(logs: Sequence[TrialLog], ranges: Mapping[str, Sequence[float]]
                "strategy": strategy}
         row.update(trial_summary(log, ranges[task], strategy=strategy))
         row.update(zip(CROSSTALK, push_crosstalk(log), strict=True))
+        row.update(zip(CHECKS, (cup_snap(log), wrist_share(log)), strict=True))
         path = np.vstack([log.theta0, log.thetas])
         row.update({LOWEST.format(name): float(path[:, i].min())
                     for i, name in enumerate(log.feature_names)})

@@ -33,6 +33,18 @@ Per trial (``trial_summary``):
               so ``step``'s median mixes small updates with clipped ones
   moving_step median |dtheta|_1 of the updates that changed a weight (reported, not fitted)
 
+Checks of the arm and the person model, per trial, never fitted:
+  push_crosstalk  how much a push meant for one feature moved the other
+  cup_snap    1 when, within ``SNAP_WINDOW`` s after the first update that raised the table
+              weight by more than ``SNAP_TABLE_STEP``, an update lowered the cup weight by
+              ``SNAP_CUP_STEP`` or more; 0 when none did; NaN without such a table step.
+              (the recorded study: in none of its 18 task-1 one-at-a-time trials)
+  wrist_share of the interaction samples in which a shoulder or elbow joint (the first
+              ``ARM_JOINTS``) is above its threshold, the share in which a wrist joint is
+              too (NaN without such a sample): how often a push reaches the wrist, whose
+              turns move the cup (the robot's, so it compares arms of similar size with
+              the same thresholds)
+
 ``cell_summaries`` averages them per (task, strategy) cell of a study.
 """
 
@@ -49,6 +61,9 @@ BOUT_GAP = 0.5  # s; updates come every 0.1 s while someone pushes
 MIN_PUSH_UPDATES = 2  # updates of a push (module docstring)
 ARM_JOINTS = 4  # shoulder and elbow joints; the rest are the wrist's
 PATH_TIMES = (5.0, 10.0, 15.0)  # s; the final weights are the held-out DotFinal
+SNAP_TABLE_STEP = 0.3  # a large table update (the recorded one-at-a-time: a median of 3
+SNAP_CUP_STEP = 0.5    # updates reach the clip) and a cup update of half the clip range
+SNAP_WINDOW = 0.5      # s after it: the rest of the same push (pushes: ``BOUT_GAP``)
 _CLIP_TOLERANCE = 1e-9
 
 
@@ -135,6 +150,32 @@ def push_crosstalk(log: TrialLog) -> tuple[float, float]:
     table_led, cup_led = table > np.abs(cup), cup > np.abs(table)
     return (float(cup[table_led].mean()) if table_led.any() else math.nan,
             float(table[cup_led].mean()) if cup_led.any() else math.nan)
+
+
+def cup_snap(log: TrialLog) -> float:
+    """1.0 when a cup update of -``SNAP_CUP_STEP`` or less follows the trial's first
+    table update above ``SNAP_TABLE_STEP`` within ``SNAP_WINDOW`` s, else 0.0; NaN without
+    such a table step (module docstring). Features 0 and 1 are the cup and the table."""
+    steps = weight_steps(log)
+    if len(steps) == 0 or log.thetas.shape[1] < 2:
+        return math.nan
+    large = np.flatnonzero(steps[:, 1] > SNAP_TABLE_STEP)
+    if large.size == 0:
+        return math.nan
+    start = float(log.update_times[large[0]])
+    after = (log.update_times > start) & (log.update_times <= start + SNAP_WINDOW)
+    return float(np.any(steps[after, 0] <= -SNAP_CUP_STEP))
+
+
+def wrist_share(log: TrialLog, *, arm_joints: int = ARM_JOINTS) -> float:
+    """Of the interaction samples with a torque above threshold on one of the first
+    ``arm_joints`` joints, the share with one on a later (wrist) joint too; NaN without
+    such a sample (module docstring)."""
+    torques = np.asarray(log.interaction_torques)
+    arm = np.any(torques[:, :arm_joints] != 0.0, axis=1)
+    if not arm.any():
+        return math.nan
+    return float(np.mean(np.any(torques[arm, arm_joints:] != 0.0, axis=1)))
 
 
 def undo_share(log: TrialLog) -> float:

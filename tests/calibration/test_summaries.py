@@ -11,6 +11,7 @@ import pytest
 from study.calibration.summaries import (
     bout_count,
     cell_summaries,
+    cup_snap,
     push_crosstalk,
     push_split,
     pushes,
@@ -18,6 +19,7 @@ from study.calibration.summaries import (
     torque_per_sample,
     trial_summary,
     undo_share,
+    wrist_share,
 )
 from study.recording.trial_log import TrialLog
 
@@ -142,3 +144,38 @@ def test_updates_at_the_clip_and_the_size_of_those_that_moved_a_weight():
     empty = _log([], np.zeros((0, 2)))
     assert math.isnan(trial_summary(empty, (1.0, 1.0))["at_clip"])
     assert math.isnan(trial_summary(empty, (1.0, 1.0))["moving_step"])
+
+
+def test_cup_snap_reads_a_cup_drop_right_after_the_first_large_table_step():
+    # the first table step above 0.3 is at 4.1 (+0.5); the cup drops by 0.6 at 4.3, 0.2 s
+    # later: a snap
+    snap = [[0.0, 0.1], [0.0, 0.6], [0.0, 0.7], [-0.6, 0.7], [-0.6, 0.8]]
+    times = [4.0, 4.1, 4.2, 4.3, 9.0]
+    assert cup_snap(_log(times, snap)) == 1.0
+    # the same drop 0.6 s after the step is outside the window; a drop of 0.4 is too small;
+    # a drop before the step does not count
+    assert cup_snap(_log([4.0, 4.1, 4.2, 4.7, 9.0], snap)) == 0.0
+    small = [[0.0, 0.1], [0.0, 0.6], [0.0, 0.7], [-0.4, 0.7], [-0.4, 0.8]]
+    assert cup_snap(_log(times, small)) == 0.0
+    before = [[-0.6, 0.1], [-0.6, 0.6], [-0.6, 0.7], [-0.6, 0.7], [-0.6, 0.8]]
+    assert cup_snap(_log(times, before)) == 0.0
+    # only the first large table step opens the window: a later one is not looked at
+    late = [[0.0, 0.4], [0.0, 0.4], [0.0, 0.4], [0.0, 0.8], [-0.7, 0.8]]
+    assert cup_snap(_log([4.0, 4.1, 4.2, 9.0, 9.1], late)) == 0.0
+    # no table step above 0.3 (exactly 0.3 is not above), or no update: undefined
+    assert math.isnan(cup_snap(_log([4.0, 4.1], [[0.0, 0.3], [-0.8, 0.6]])))
+    assert math.isnan(cup_snap(_log([], [])))
+
+
+def test_wrist_share_counts_the_arm_samples_that_reach_a_wrist_joint():
+    torques = np.zeros((6, 7))
+    torques[0, 1] = 9.0                     # shoulder only
+    torques[1, [1, 4]] = (9.0, -1.2)        # shoulder and a wrist joint
+    torques[2, [3, 6]] = (-3.0, 1.1)        # elbow and a wrist joint
+    torques[3, 5] = 1.5                     # wrist only: not an arm sample
+    # rows 4-5: nothing above threshold
+    log = _log([4.0], [[0.0, 0.1]], torques=torques)
+    assert wrist_share(log) == pytest.approx(2 / 3)
+    only_wrist = np.zeros((2, 7))
+    only_wrist[0, 4] = 1.2
+    assert math.isnan(wrist_share(_log([4.0], [[0.0, 0.1]], torques=only_wrist)))

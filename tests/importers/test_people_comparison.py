@@ -1,7 +1,8 @@
 """`phri scorecard --real` (``phri.scorecard.write_comparison``) on the authors' recorded
 study: the comparison table carries the push crosstalk per cell, the per-trial means of
 ``push_crosstalk``; one participant's table-led pushes of task 2 under all-at-once, by hand
-from the weights files, agree with it; several simulated folders are pooled trial by
+from the weights files, agree with it; so do the lowest weights, the cup snap and the wrist
+share (from the weights and force files); several simulated folders are pooled trial by
 trial."""
 
 import math
@@ -16,7 +17,13 @@ from iact_data import EXPERIMENTAL, needs_data
 from analysis.load import load_sessions
 from analysis.metrics import compute_measures
 from phri.scorecard import write_comparison
-from study.calibration.summaries import BOUT_GAP, MIN_PUSH_UPDATES, push_crosstalk
+from study.calibration.summaries import (
+    BOUT_GAP,
+    MIN_PUSH_UPDATES,
+    cup_snap,
+    push_crosstalk,
+    wrist_share,
+)
 from study.importers.iact_control import import_iact_control, load_pickle
 
 pytestmark = needs_data
@@ -107,3 +114,36 @@ def test_the_lowest_weight_of_each_trial_is_in_the_table(comparison):
     np.testing.assert_allclose([lowest[1], lowest[2]], by_hand, rtol=1e-12)
     assert math.isclose(table.loc["lowest_theta_cup", ("two_feature", "all_at_once", "real")],
                         np.mean(by_hand), rel_tol=1e-12)
+
+
+def _snap_by_hand(weights: np.ndarray) -> float:
+    """cup_snap of one weights file (t, cup, table): a cup step of -0.5 or less within 0.5 s
+    after the first table step above 0.3."""
+    steps = np.diff(np.vstack([[0.0, 0.0], weights[:, 1:3]]), axis=0)
+    large = np.flatnonzero(steps[:, 1] > 0.3)
+    start = weights[large[0], 0]
+    after = (weights[:, 0] > start) & (weights[:, 0] <= start + 0.5)
+    return float(np.any(steps[after, 0] <= -0.5))
+
+
+def test_the_cup_snap_and_the_wrist_share_are_in_the_table(comparison):
+    table, real, _ = comparison
+    for strategy, method in (("one_at_a_time", "B"), ("all_at_once", "A")):
+        logs = {int(log.meta["extra"]["k"]): log for log in _cell(real, "one_feature", strategy)}
+        snaps, shares = [], []
+        for k in (1, 2):
+            weights = load_pickle(EXPERIMENTAL / "weights" / f"weights31{method}{k}.p")
+            # participants 0-7 were recorded with every force row written twice
+            torques = load_pickle(EXPERIMENTAL / "force" / f"force31{method}{k}.p")[::2, 1:]
+            arm = np.any(torques[:, :4] != 0, axis=1)
+            snaps.append(_snap_by_hand(weights))
+            shares.append(float(np.mean(np.any(torques[arm, 4:] != 0, axis=1))))
+        assert [cup_snap(logs[k]) for k in (1, 2)] == snaps
+        np.testing.assert_allclose([wrist_share(logs[k]) for k in (1, 2)], shares, rtol=1e-12)
+        cell = table.loc[:, ("one_feature", strategy, "real")]
+        assert math.isclose(cell["cup_snap"], np.mean(snaps), rel_tol=1e-12)
+        assert math.isclose(cell["wrist_share"], np.mean(shares), rel_tol=1e-12)
+    # by hand: neither one-at-a-time trial snapped; all-at-once trial 2 did (cup -1.38,
+    # 0.1 s after the table step)
+    assert table.loc["cup_snap", ("one_feature", "one_at_a_time", "real")] == 0.0
+    assert table.loc["cup_snap", ("one_feature", "all_at_once", "real")] == 0.5
