@@ -48,8 +48,8 @@ def people_frame(logs: Sequence[TrialLog], ranges: Mapping[str, Sequence[float]]
                  source: str) -> pd.DataFrame:
     """One row per trial: source, participant, task, strategy, the summaries (with the
     task's feature ranges ``ranges[task]``), the push crosstalk, the cup snap and the
-    wrist share (``CHECKS``), the lowest value of each
-    learned weight and the paper's measures of the trial."""
+    wrist share (``CHECKS``), the lowest value of each learned weight and the paper's
+    measures of the trial."""
     rows = []
     for log in logs:
         task, strategy = str(log.meta["task"]), str(log.meta["strategy"])

@@ -37,8 +37,9 @@ Checks of the arm and the person model, per trial, never fitted:
   push_crosstalk  how much a push meant for one feature moved the other
   cup_snap    1 when, within ``SNAP_WINDOW`` s after the first update that raised the table
               weight by more than ``SNAP_TABLE_STEP``, an update lowered the cup weight by
-              ``SNAP_CUP_STEP`` or more; 0 when none did; NaN without such a table step.
-              (the recorded study: in none of its 18 task-1 one-at-a-time trials)
+              ``SNAP_CUP_STEP`` or more; 0 when none did; NaN without such a table step
+              (the recorded study, participants 0-8: in none of the task-1 one-at-a-time
+              trials, in half of the all-at-once ones)
   wrist_share of the interaction samples in which a shoulder or elbow joint (the first
               ``ARM_JOINTS``) is above its threshold, the share in which a wrist joint is
               too (NaN without such a sample): how often a push reaches the wrist, whose
@@ -61,9 +62,11 @@ BOUT_GAP = 0.5  # s; updates come every 0.1 s while someone pushes
 MIN_PUSH_UPDATES = 2  # updates of a push (module docstring)
 ARM_JOINTS = 4  # shoulder and elbow joints; the rest are the wrist's
 PATH_TIMES = (5.0, 10.0, 15.0)  # s; the final weights are the held-out DotFinal
-SNAP_TABLE_STEP = 0.3  # a large table update (the recorded one-at-a-time: a median of 3
-SNAP_CUP_STEP = 0.5    # updates reach the clip) and a cup update of half the clip range
-SNAP_WINDOW = 0.5      # s after it: the rest of the same push (pushes: ``BOUT_GAP``)
+# cup_snap: a large table update (the recorded one-at-a-time updates reach the clip at 1
+# in a median of 3), then a cup drop halfway from 0 to its clip, within the same push
+SNAP_TABLE_STEP = 0.3
+SNAP_CUP_STEP = 0.5
+SNAP_WINDOW = 0.5  # s, as ``BOUT_GAP``
 _CLIP_TOLERANCE = 1e-9
 
 
