@@ -12,12 +12,11 @@ PROTOCOL = Path(__file__).resolve().parents[2] / "protocol" / "hri2018.toml"
 
 
 def quick_protocol(folder: Path) -> Path:
-    """The study made quick: one trial per condition, 6 s, no familiarisation, the given
-    feature ranges (no calibration)."""
+    """The study made quick: one trial per condition, 6 s, no familiarisation (the protocol's
+    feature ranges are given, so nothing is calibrated)."""
     text = PROTOCOL.read_text()
     for old, new in (("trials_per_condition = 2", "trials_per_condition = 1"),
                      ("horizon = 20.0", "horizon = 6.0"), ("trials = 1", "trials = 0"),
-                     ('range_source = "calibrate"', 'range_source = "given"'),
                      # the toolkit's default people: the calibrated ones push a few-second
                      # trial hard enough to trip the arm's speed limit now and then
                      ('[simulated_participants]\npopulation = "hri2018-fitted-round3"\n', "")):

@@ -6,8 +6,11 @@ The default population (hri2018-fitted-round3) passes on 4 of the fresh seeds 28
 not on this test's seed 101: 11 findings, and its task-2 all-at-once DotFinal cell is 0.91
 against the real 1.40 (README, "A third round": on our arm a downward push on task 2 also
 unteaches the cup, and that cell varies from seed to seed). The earlier default,
-hri2018-fitted, reproduced 11 here with that cell at 1.04. The test is a strict xfail so
-that it fails loudly once a model passes and the marker must go."""
+hri2018-fitted, reproduced 11 here with that cell at 1.04. Since the protocol takes the
+study's feature ranges (README, "A fourth round") the one-at-a-time cells change, but the
+all-at-once ones cannot (all-at-once never reads the ranges, and the people and seeds are
+the same), so that cell is still 0.91 here. The test is a strict xfail so that it fails
+loudly once a model passes and the marker must go."""
 
 from __future__ import annotations
 

@@ -29,11 +29,11 @@ PROTOCOL = Path(__file__).resolve().parents[2] / "protocol" / "hri2018.toml"
 
 def _protocol(tmp_path: Path, *replacements: tuple[str, str]) -> Path:
     """The study made quick for a test: one trial per condition, a 6 s horizon, no
-    familiarisation trial, the authors' feature ranges (no calibration)."""
+    familiarisation trial (the protocol's feature ranges are the authors', so nothing is
+    calibrated)."""
     text = PROTOCOL.read_text()
     for old, new in (("trials_per_condition = 2", "trials_per_condition = 1"),
                      ("horizon = 20.0", "horizon = 6.0"), ("trials = 1", "trials = 0"),
-                     ('range_source = "calibrate"', 'range_source = "given"'),
                      *replacements):
         assert old in text, old
         text = text.replace(old, new)

@@ -86,7 +86,7 @@ def _write(tmp_path: Path, text: str, old: str, new: str) -> Path:
     ('task = "familiarisation"', 'task = "practice"', "familiarisation.task", "'practice'"),
     ('name = "panda"', 'name = "ur5"', "robot.name", "'ur5'"),
     ("clip = [-1.0, 1.0]", "clip = [1.0, -1.0]", "learner.clip", "[1.0, -1.0]"),
-    ('range_source = "calibrate"', 'range_source = "guess"', "learner.range_source",
+    ('range_source = "given"', 'range_source = "guess"', "learner.range_source",
      "'guess'"),
     ("one_at_a_time = \"\"\"In this part", "greedy = \"\"\"In this part",
      "instructions.strategy.greedy", "In this part"),
