@@ -156,6 +156,14 @@ class ArmPlanner:
         if goal_position is not None:
             self._cost_params[kernels.HAS_GOAL] = 1.0
             self._cost_params[kernels.GOAL:kernels.GOAL + 3] = goal_position
+        if self.feature_set.table is not None:
+            # compiled now, for writable and read-only waypoints and weights alike (a
+            # trial's replans pass read-only ones), not at a trial's first replan: nothing
+            # else may have planned before the trial (given feature ranges calibrate none)
+            rest = np.tile(self.start, (self.n_waypoints, 1))
+            for waypoints in kernels.writable_and_read_only(rest):
+                for theta in kernels.writable_and_read_only(np.zeros(len(self.feature_names))):
+                    self._terms(waypoints, theta, 2)
 
     # ------------------------------------------------------------------------------------
     # Planner protocol
