@@ -131,8 +131,8 @@ def write_comparison(simulated: Sequence[Path], real: Path, protocol: Path,
                       ignore_index=True)
     save_figure(people_figure(frame), out, "people")
     measures = [*FITTED, *HELD_OUT] + [m for m in measure_names(design.learned_features)
-                                       if m not in HELD_OUT] + list(CROSSTALK) + list(CLIPPING)
-    measures += list(CHECKS)
+                                       if m not in HELD_OUT]
+    measures += [*CROSSTALK, *CLIPPING, *CHECKS]
     measures += [LOWEST.format(name) for name in design.learned_features]
     table = comparison_table(frame, measures)
     table.to_csv(out / "people_means.csv")
