@@ -33,7 +33,7 @@ def test_the_default_protocol_simulates_the_fitted_people():
     design = load_design(PROTOCOL)
     assert isinstance(design.population, PopulationModel)
     assert design.population != PopulationModel()  # not the uncalibrated defaults
-    fitted = ROOT / "study" / "humans" / "populations" / "hri2018-fitted-round3.toml"
+    fitted = ROOT / "study" / "humans" / "populations" / "hri2018-fitted-budget.toml"
     assert design.population == load_population(fitted)
     assert "phri calibrate" in fitted.read_text(encoding="utf-8")  # says how it was fitted
     assert design.answer_model is not None
