@@ -15,7 +15,8 @@ What is fitted (study.robot.intent_learners):
                   is known: the 2-D person's (all meant for the table) and the recorded
                   study's task-1 pushes (only the table weight was wrong);
   time_constant   the filter constant that best predicts each push's normalised scores from
-                  the pushes before it (``fit_time_constant``);
+                  the pushes before it (``fit_time_constant``); for the authors' study also
+                  how well a filter that restarts at each correction would predict them;
   correction_gap  (authors' study only) the trough of the histogram of intervals between
                   consecutive updates: pushes closer than it belong to one correction.
 The recorded study's feature changes come from its all-at-once trials, where every update
@@ -35,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from study.design import load_design
-from study.robot.intent_learners import fit_rationality, fit_time_constant
+from study.robot.intent_learners import filter_scores, fit_rationality, fit_time_constant
 
 # The study as the authors ran it: their alpha, clip, ranges and file codes.
 PROTOCOL = Path(__file__).resolve().parent.parent / "protocol" / "hri2018-jaco.toml"
@@ -119,6 +120,42 @@ def correction_gap(trials) -> float:
     return float(edges[best])
 
 
+def restart_comparison(per_trial, gap: float, tau: float) -> None:
+    """Print how well the filter predicts the scores within a correction (updates at most
+    ``gap`` s apart) when it carries its state across corrections (time constant ``tau``)
+    and when it restarts at each one (its own fitted time constant): the mean squared
+    one-step-ahead error over the same updates (every update of a correction but its
+    first)."""
+    times = [t for _, t, _ in per_trial]
+    scores = [np.abs(d) for *_, d in per_trial]
+    segments_t, segments_s = [], []
+    for t, s in zip(times, scores, strict=True):
+        cuts = np.flatnonzero(np.diff(t) > gap) + 1
+        for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)], strict=True):
+            segments_t.append(t[a:b])
+            segments_s.append(s[a:b])
+    restart_tau = fit_time_constant(segments_t, segments_s)
+
+    def error(tau: float, restart: bool) -> float:
+        total, count = 0.0, 0
+        for t, s in zip(times, scores, strict=True):
+            filtered = None
+            for j in range(len(t)):
+                new = j == 0 or t[j] - t[j - 1] > gap
+                if filtered is not None and not new:
+                    total += float(np.sum((s[j] - filtered) ** 2))
+                    count += 1
+                if restart and new:
+                    filtered = None
+                filtered = filter_scores(filtered, s[j], 0.0 if j == 0 else
+                                         float(t[j] - t[j - 1]), tau)
+        return total / count
+
+    print(f"within-correction one-step error: carried over, tau = {tau:.3g}: "
+          f"{error(tau, False):.4f}; restarted at each correction, tau = {restart_tau:.3g}: "
+          f"{error(restart_tau, True):.4f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     source = parser.add_mutually_exclusive_group(required=True)
@@ -141,10 +178,12 @@ def main() -> None:
     task1 = np.vstack([d for task, _, d in per_trial if task == "one_feature"])
     print(f"authors' study: {len(trials)} trials, {sum(len(d) for *_, d in per_trial)} "
           f"all-at-once updates off the bounds, {len(task1)} of them in task 1")
-    print(f"correction_gap = {correction_gap(trials):.2f}")
+    gap = correction_gap(trials)
+    print(f"correction_gap = {gap:.2f}")
     print(f"rationality = {fit_rationality(task1, np.full(len(task1), table)):.4g}")
     tau = fit_time_constant([t for _, t, _ in per_trial], [np.abs(d) for *_, d in per_trial])
     print(f"time_constant = {tau:.4g}")
+    restart_comparison(per_trial, gap, tau)
 
 
 if __name__ == "__main__":

@@ -17,15 +17,30 @@ SCRIPT = ROOT / "scripts" / "fit_learner_parameters.py"
 AUTHORS = ROOT.parent / "shared" / "data" / "iact_control"
 
 
-def _fit(*args: str) -> dict[str, float]:
-    out = subprocess.run([sys.executable, str(SCRIPT), *args], check=True, capture_output=True,
-                         text=True, cwd=ROOT).stdout
+def _run(*args: str) -> str:
+    return subprocess.run([sys.executable, str(SCRIPT), *args], check=True, capture_output=True,
+                          text=True, cwd=ROOT).stdout
+
+
+def _values(out: str) -> dict[str, float]:
     return {m[1]: float(m[2]) for m in re.finditer(r"^(\w+) = ([0-9.eE+-]+)$", out, re.M)}
+
+
+def _fit(*args: str) -> dict[str, float]:
+    return _values(_run(*args))
 
 
 @pytest.mark.skipif(not AUTHORS.is_dir(), reason="the authors' recorded study is not here")
 def test_protocol_values_are_the_fit_on_the_recorded_study():
-    fitted = _fit("--authors", str(AUTHORS))
+    out = _run("--authors", str(AUTHORS))
+    fitted = _values(out)
+    # the README's reason for a filter that carries over corrections: on the recorded
+    # pushes it predicts the scores within a correction better than one that restarts
+    carried, restarted = map(float, re.search(
+        r"carried over, tau = [0-9.]+: ([0-9.]+); restarted at each correction, "
+        r"tau = [0-9.]+: ([0-9.]+)", out).groups())
+    assert carried == pytest.approx(0.0230, abs=5e-5) and restarted == pytest.approx(0.0245,
+                                                                                    abs=5e-5)
     for name in ("hri2018-learners.toml", "hri2018-all-learners.toml"):
         learner = load_design(ROOT / "protocol" / name).learner
         assert learner.bayesian.correction_gap == pytest.approx(fitted["correction_gap"])
