@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from study.design import load_design
-from study.robot.intent_learners import filter_scores, fit_rationality, fit_time_constant
+from study.robot.intent_learners import fit_rationality, fit_time_constant, prediction_error
 
 # The study as the authors ran it: their alpha, clip, ranges and file codes.
 PROTOCOL = Path(__file__).resolve().parent.parent / "protocol" / "hri2018-jaco.toml"
@@ -125,35 +125,15 @@ def restart_comparison(per_trial, gap: float, tau: float) -> None:
     ``gap`` s apart) when it carries its state across corrections (time constant ``tau``)
     and when it restarts at each one (its own fitted time constant): the mean squared
     one-step-ahead error over the same updates (every update of a correction but its
-    first)."""
+    first, ``prediction_error``)."""
     times = [t for _, t, _ in per_trial]
     scores = [np.abs(d) for *_, d in per_trial]
-    segments_t, segments_s = [], []
-    for t, s in zip(times, scores, strict=True):
-        cuts = np.flatnonzero(np.diff(t) > gap) + 1
-        for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)], strict=True):
-            segments_t.append(t[a:b])
-            segments_s.append(s[a:b])
-    restart_tau = fit_time_constant(segments_t, segments_s)
-
-    def error(tau: float, restart: bool) -> float:
-        total, count = 0.0, 0
-        for t, s in zip(times, scores, strict=True):
-            filtered = None
-            for j in range(len(t)):
-                new = j == 0 or t[j] - t[j - 1] > gap
-                if filtered is not None and not new:
-                    total += float(np.sum((s[j] - filtered) ** 2))
-                    count += 1
-                if restart and new:
-                    filtered = None
-                filtered = filter_scores(filtered, s[j], 0.0 if j == 0 else
-                                         float(t[j] - t[j - 1]), tau)
-        return total / count
-
+    restart_tau = fit_time_constant(times, scores, correction_gap=gap, restart=True)
+    carried = prediction_error(times, scores, tau, correction_gap=gap)
+    restarted = prediction_error(times, scores, restart_tau, correction_gap=gap, restart=True)
     print(f"within-correction one-step error: carried over, tau = {tau:.3g}: "
-          f"{error(tau, False):.4f}; restarted at each correction, tau = {restart_tau:.3g}: "
-          f"{error(restart_tau, True):.4f}")
+          f"{carried[0] / carried[1]:.4f}; restarted at each correction, tau = "
+          f"{restart_tau:.3g}: {restarted[0] / restarted[1]:.4f}")
 
 
 def main() -> None:

@@ -251,8 +251,36 @@ def fit_rationality(normalised_changes: np.ndarray, intended: np.ndarray, *,
     return float(math.exp(result.x))
 
 
+def prediction_error(times: list[np.ndarray], scores: list[np.ndarray], time_constant: float,
+                     *, correction_gap: float | None = None, restart: bool = False
+                     ) -> tuple[float, int]:
+    """(sum of squared one-step-ahead errors ||s_j - s_f,j-1||^2, number of terms) of the
+    filter (``filter_scores``, constant ``time_constant``) over sequences of push ``times``
+    (n_k,) and normalised ``scores`` (n_k, F), each sequence's first push left out.
+
+    correction_gap: with a value, pushes more than this many s after the previous one start
+    a new correction, whose first push is left out too (only pushes within a correction
+    are predicted); restart: the filter also starts afresh at each correction, instead of
+    carrying its scores over from the one before."""
+    total, count = 0.0, 0
+    for t, s in zip(times, scores, strict=True):
+        filtered = None
+        for j in range(len(t)):
+            dt = 0.0 if j == 0 else float(t[j] - t[j - 1])
+            new = correction_gap is not None and j > 0 and starts_new_correction(
+                float(t[j - 1]), float(t[j]), correction_gap)
+            if filtered is not None and not new:
+                total += float(np.sum((s[j] - filtered) ** 2))
+                count += 1
+            if new and restart:
+                filtered = None
+            filtered = filter_scores(filtered, s[j], dt, time_constant)
+    return total, count
+
+
 def fit_time_constant(times: list[np.ndarray], scores: list[np.ndarray], *,
-                      bounds: tuple[float, float] = (0.01, 10.0)) -> float:
+                      bounds: tuple[float, float] = (0.01, 10.0),
+                      correction_gap: float | None = None, restart: bool = False) -> float:
     """The filter time constant tau that best predicts each push's scores from the
     filtered scores of the pushes before it (one-step-ahead least squares, as for
     exponential smoothing), fitted over several sequences (trials).
@@ -260,22 +288,15 @@ def fit_time_constant(times: list[np.ndarray], scores: list[np.ndarray], *,
     times: per sequence (n_k,) push times, non-decreasing; scores: per sequence (n_k, F)
     normalised scores |dPhi| / ranges. Minimises sum_k sum_(j>=1) ||s_j - s_f,j-1||^2,
     s_f,j-1 the filter output after pushes 0..j-1 (``filter_scores``); bounded Brent on
-    log tau.
+    log tau. correction_gap, restart: which pushes are predicted and whether the filter
+    starts afresh at each correction (``prediction_error``).
     """
     if len(times) != len(scores) or not times:
         raise ValueError("need one scores array per times array, and at least one")
 
     def loss(log_tau: float) -> float:
-        tau = math.exp(log_tau)
-        total = 0.0
-        for t, s in zip(times, scores, strict=True):
-            filtered = None
-            for j in range(len(t)):
-                if filtered is not None:
-                    total += float(np.sum((s[j] - filtered) ** 2))
-                dt = 0.0 if j == 0 else float(t[j] - t[j - 1])
-                filtered = filter_scores(filtered, s[j], dt, tau)
-        return total
+        return prediction_error(times, scores, math.exp(log_tau),
+                                correction_gap=correction_gap, restart=restart)[0]
 
     result = optimize.minimize_scalar(loss, method="bounded",
                                       bounds=(math.log(bounds[0]), math.log(bounds[1])),

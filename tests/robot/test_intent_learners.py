@@ -16,6 +16,7 @@ from study.robot.intent_learners import (
     filter_scores,
     fit_rationality,
     fit_time_constant,
+    prediction_error,
     starts_new_correction,
 )
 from study.robot.learner_factory import make_learner
@@ -232,3 +233,39 @@ def test_time_constant_fit_recovers_the_optimal_smoother():
     gain = (-q + math.sqrt(q * q + 4 * q)) / 2
     expected = -dt / math.log(1 - gain)
     assert fit_time_constant(times, scores) == pytest.approx(expected, rel=0.1)
+
+
+def test_prediction_error_by_hand_with_and_without_corrections():
+    # scores 1, 0, 1, 0 at 0, 0.1, 1.0, 1.1 s; tau = 0.1 s; a new correction after 0.5 s
+    times, scores = [np.array([0.0, 0.1, 1.0, 1.1])], [np.array([[1.0], [0.0], [1.0], [0.0]])]
+    after_first = math.exp(-1.0)  # 1 + (1 - e^-1) (0 - 1)
+    before_last = after_first + (1 - math.exp(-9.0)) * (1 - after_first)
+    total, count = prediction_error(times, scores, 0.1)
+    assert count == 3
+    assert total == pytest.approx(1 + (1 - after_first) ** 2 + before_last**2, rel=1e-12)
+    total, count = prediction_error(times, scores, 0.1, correction_gap=0.5)
+    assert (count, total) == (2, pytest.approx(1 + before_last**2, rel=1e-12))
+    # restarted at the new correction, the filter holds that correction's first score, 1
+    total, count = prediction_error(times, scores, 0.1, correction_gap=0.5, restart=True)
+    assert (count, total) == (2, pytest.approx(2.0, rel=1e-12))
+
+
+def test_a_filter_restarted_at_each_correction_fits_as_the_corrections_apart():
+    rng = np.random.default_rng(11)
+    times, scores, pieces_t, pieces_s = [], [], [], []
+    for _ in range(6):
+        bursts = [start + 0.1 * np.arange(rng.integers(3, 9)) for start in (0.0, 3.0, 7.0)]
+        level = [rng.normal(0.0, 1.0, size=(b.size, 2)) + rng.normal(0.0, 2.0, size=2)
+                 for b in bursts]
+        times.append(np.concatenate(bursts))
+        scores.append(np.vstack(level))
+        pieces_t += bursts
+        pieces_s += level
+    together = fit_time_constant(times, scores, correction_gap=0.6, restart=True)
+    assert together == pytest.approx(fit_time_constant(pieces_t, pieces_s), rel=1e-6)
+    # carried over (a slow filter remembers the earlier corrections), the same pushes are
+    # predicted, from other filter states
+    carried = prediction_error(times, scores, 5.0, correction_gap=0.6)
+    restarted = prediction_error(times, scores, 5.0, correction_gap=0.6, restart=True)
+    assert carried[1] == restarted[1] == sum(t.size - 3 for t in times)
+    assert carried[0] != pytest.approx(restarted[0], rel=1e-3)
