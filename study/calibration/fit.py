@@ -106,6 +106,9 @@ FIXED: dict[str, float] = {
     "effort_log_sd": 0.3, "undo_sd": 0.2, "gain_log_sd": 0.3, "noise_log_sd": 0.4,
     "grip_sd": 0.2, "bout_shape": 2.5, "force_gain_median": 400.0, "torque_gain_median": 40.0,
     "reaction_delay_median": 0.25, "horizontal_weight": 0.0,
+    # told one-at-a-time, people push more cleanly but do not grip harder (README, "A sixth
+    # round": the recorded pushes loaded the wrist less under one-at-a-time, not more)
+    "isolation_grip": 0.0,
 }
 
 

@@ -49,6 +49,10 @@ POPULATION_PARAMETERS: dict[str, ParameterInfo] = {
     "noise_force_median": ParameterInfo(0.0, 60.0, "N per axis, push error sd (median)"),
     "noise_torque_median": ParameterInfo(0.0, 12.0, "N m per axis, torque error sd"),
     "noise_log_sd": ParameterInfo(0.0, 2.0, "log-sd of the push errors per person"),
+    "noise_effort_exponent": ParameterInfo(0.0, 1.0,
+                                           "k: a person's push errors x (their hardest push / "
+                                           "the median)^k (1: a share of their own push; 0: "
+                                           "drawn apart from it)"),
     "noise_correlation_time": ParameterInfo(0.01, 10.0, "s a push error persists"),
     # coupling between the aspects (Fig. 1)
     "bias_mean": ParameterInfo(-0.5, 0.5, "m, lever of the cup tilt of a downward push"),
@@ -87,8 +91,11 @@ POPULATION_PARAMETERS: dict[str, ParameterInfo] = {
                                "share of the unintended hand motion of a push that they "
                                "resist (a force's turn, a torque's shift)"),
     "grip_sd": ParameterInfo(0.0, 1.0, "its sd per person (clipped to [0, 1])"),
-    "isolation": ParameterInfo(0.0, 1.0, "told one-at-a-time: share of the grip's gap to 1 "
-                                         "closed and of the couplings removed"),
+    "isolation": ParameterInfo(0.0, 1.0, "told one-at-a-time: share of the couplings "
+                                         "removed (and of the grip's gap to 1 closed, times "
+                                         "isolation_grip)"),
+    "isolation_grip": ParameterInfo(0.0, 1.0, "share of isolation that also tightens the grip "
+                                              "(1: all of it; 0: the grip stays as it is)"),
     # what they judge: the robot's plan ahead, or the hand now
     "lookahead": ParameterInfo(0.0, 30.0, "s of the robot's plan ahead they judge (0: the "
                                           "hand now)"),
@@ -125,6 +132,7 @@ class PopulationModel:
     noise_force_median: float = 8.0
     noise_torque_median: float = 0.8
     noise_log_sd: float = 0.4
+    noise_effort_exponent: float = 0.0
     noise_correlation_time: float = 0.3
     bias_mean: float = 0.02
     bias_sd: float = 0.02
@@ -149,6 +157,7 @@ class PopulationModel:
     grip_mean: float = 0.0
     grip_sd: float = 0.0
     isolation: float = 0.0
+    isolation_grip: float = 1.0
     lookahead: float = 0.0
     sequential_share: float = 0.0
     undo_mean: float = 1.0
@@ -178,8 +187,12 @@ class PopulationModel:
             torque_gain=self.torque_gain_median * gain,
             max_force=self.max_force_median * effort,
             max_torque=self.max_torque_median * effort,
-            noise_force=self.noise_force_median * math.exp(self.noise_log_sd * z[2]),
-            noise_torque=self.noise_torque_median * math.exp(self.noise_log_sd * z[3]),
+            # signal-dependent noise across people: with k = 1 the noise of a full push is
+            # a share of the person's own hardest push, drawn per person
+            noise_force=self.noise_force_median * effort**self.noise_effort_exponent
+            * math.exp(self.noise_log_sd * z[2]),
+            noise_torque=self.noise_torque_median * effort**self.noise_effort_exponent
+            * math.exp(self.noise_log_sd * z[3]),
             noise_correlation_time=self.noise_correlation_time,
             bias=max(0.0, self.bias_mean + self.bias_sd * z[4]),
             tilt_coupling=self.tilt_coupling_mean + self.tilt_coupling_sd * z[10],
@@ -194,6 +207,7 @@ class PopulationModel:
             undo=min(1.0, max(0.0, self.undo_mean + self.undo_sd * z[9])),
             grip=min(1.0, max(0.0, self.grip_mean + self.grip_sd * z[12])),
             isolation=self.isolation,
+            isolation_grip=self.isolation_grip,
             lookahead=self.lookahead,
             perception_delay=self.perception_delay,
             bout_shape=self.bout_shape,

@@ -55,7 +55,7 @@ _PLAN_SAMPLE_PERIOD = 0.25  # s between the opening plan's poses the person comp
 _NONNEGATIVE = ("force_gain", "torque_gain", "max_force", "max_torque", "noise_force",
                 "noise_torque", "bias", "reaction_delay", "horizontal_weight", "onset",
                 "pause", "lookahead", "perception_delay", "ramp_time", "overshoot")
-_SHARES = ("undo", "grip", "isolation")  # in [0, 1]
+_SHARES = ("undo", "grip", "isolation", "isolation_grip")  # in [0, 1]
 _POSITIVE = ("position_margin", "tilt_margin", "noise_correlation_time", "decision_period",
              "push_duration", "bout_shape", "budget")
 _MAY_BE_INFINITE = ("push_duration", "budget")
@@ -108,8 +108,12 @@ class PersonParameters:
     of a force (holding the cup's orientation while moving it, ``grip_torque``) and the
     translation of a torque (holding the cup in place while turning it, ``grip_force``); 1:
     a pure translation or a pure turn, 0: a bare force or torque; isolation (0-1):
-    what they do when told the robot learns one aspect per push (``told``): the grip closes
-    this share of its gap to 1 and both couplings shrink by it.
+    what they do when told the robot learns one aspect per push (``told``): both couplings
+    shrink by this share, and the grip closes isolation x isolation_grip of its gap to 1;
+    isolation_grip (0-1): 1, told people also hold the cup's orientation harder while
+    moving the hand (the fits up to hri2018-fitted-budget); 0, they push as cleanly but
+    grip as they always do (told one-at-a-time, the recorded people's pushes loaded the
+    wrist joints less, not more: ``study.calibration.summaries.wrist_share``).
     Target: overshoot (>= 0): what they want of an aspect that was wrong on the robot's
     opening plan lies beyond the plan of theta*, by this share of how far theta*'s plan is
     from the opening one, pose by pose: height target p* + overshoot (p* - p_open) and tilt
@@ -145,6 +149,7 @@ class PersonParameters:
     ramp_time: float = 0.0
     grip: float = 0.0
     isolation: float = 0.0
+    isolation_grip: float = 1.0
     bout_shape: float = 1.0
     overshoot: float = 0.0
 
@@ -177,12 +182,13 @@ class PersonParameters:
         """This person in a condition whose instructions (paper 4.6) say that the robot
         learns one aspect per push (``one_aspect``; for a strategy,
         ``study.robot.learner_factory.updates_one_feature``): they push more cleanly, grip
-        + isolation (1 - grip), couplings x (1 - isolation); otherwise (all-at-once, or a
-        learner that moves every weight) they push as they are."""
+        + isolation x isolation_grip x (1 - grip), couplings x (1 - isolation); otherwise
+        (all-at-once, or a learner that moves every weight) they push as they are."""
         if not one_aspect or self.isolation == 0:
             return self
         keep = 1.0 - self.isolation
-        return replace(self, grip=self.grip + self.isolation * (1.0 - self.grip),
+        tighter = self.isolation * self.isolation_grip
+        return replace(self, grip=self.grip + tighter * (1.0 - self.grip),
                        bias=self.bias * keep, tilt_coupling=self.tilt_coupling * keep)
 
 

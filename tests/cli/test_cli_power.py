@@ -244,7 +244,8 @@ def short_protocol(tmp_path_factory) -> Path:
                      ("horizon = 20.0", "horizon = 4.0"), ("trials = 1", "trials = 0"),
                      # the toolkit's default people: the calibrated ones push a few-second
                      # trial hard enough to trip the arm's speed limit now and then
-                     ('[simulated_participants]\npopulation = "hri2018-fitted-budget"\n', "")):
+                     ('[simulated_participants]\n'
+                      'population = "hri2018-fitted-budget-steady-grip"\n', "")):
         assert old in text
         text = text.replace(old, new)
     path = tmp_path_factory.mktemp("protocol") / "short.toml"

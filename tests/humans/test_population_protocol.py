@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -33,7 +34,7 @@ def test_the_default_protocol_simulates_the_fitted_people():
     design = load_design(PROTOCOL)
     assert isinstance(design.population, PopulationModel)
     assert design.population != PopulationModel()  # not the uncalibrated defaults
-    fitted = ROOT / "study" / "humans" / "populations" / "hri2018-fitted-budget.toml"
+    fitted = ROOT / "study" / "humans" / "populations" / "hri2018-fitted-budget-steady-grip.toml"
     assert design.population == load_population(fitted)
     assert "phri calibrate" in fitted.read_text(encoding="utf-8")  # says how it was fitted
     assert design.answer_model is not None
@@ -63,6 +64,14 @@ def test_every_shipped_population_loads_and_says_how_it_was_fitted():
     assert third.budget_median == 10.0 and third.overshoot == 0.0
     assert third.onset_median == pytest.approx(first.onset_median, rel=1e-3)
     assert "--recipe clip" in (BUNDLED / "hri2018-fitted-round3.toml").read_text("utf-8")
+    # the sixth round's default is the budget fit with one mechanism changed, nothing
+    # refitted: told one-at-a-time, its people no longer tighten their grip
+    steady = load_population(BUNDLED / "hri2018-fitted-budget-steady-grip.toml")
+    assert steady.isolation_grip == 0.0
+    assert replace(steady, isolation_grip=1.0) == budget
+    # the earlier fits keep the grip they were fitted with (missing key: 1)
+    assert all(load_population(path).isolation_grip == 1.0 for path in files
+               if path.stem != "hri2018-fitted-budget-steady-grip")
 
 
 def test_a_copied_protocol_still_finds_the_shipped_population(tmp_path):

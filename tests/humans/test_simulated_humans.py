@@ -260,6 +260,28 @@ def test_population_draws_onsets_from_its_log_normal():
     assert np.mean(shares) == pytest.approx(0.3, abs=0.03)
 
 
+def test_with_noise_effort_exponent_1_the_noise_is_a_share_of_the_persons_own_push():
+    # Signal-dependent noise across people: at k = 1 the ratio of a person's full-push noise
+    # to their hardest push has the spread of the noise alone (log-sd 0.4), and every
+    # person's noise is the k = 0 draw times (their hardest push / the median).
+    base = dict(max_force_median=16.0, noise_force_median=4.0, effort_log_sd=0.3,
+                noise_log_sd=0.4, noise_torque_median=0.4, max_torque_median=5.0)
+    apart = PopulationModel(**base).draw_many(4000, participant_rng(3, 0))
+    shared = PopulationModel(**base, noise_effort_exponent=1.0).draw_many(
+        4000, participant_rng(3, 0))
+    for a, b in zip(apart, shared, strict=True):
+        effort = a.max_force / 16.0
+        assert b.max_force == a.max_force and b.noise_force == pytest.approx(
+            a.noise_force * effort, rel=1e-12)
+        assert b.noise_torque == pytest.approx(a.noise_torque * effort, rel=1e-12)
+    ratio = np.log([p.noise_force / p.max_force for p in shared])
+    assert ratio.std() == pytest.approx(0.4, rel=0.05)
+    assert np.median(ratio) == pytest.approx(np.log(4.0 / 16.0), abs=0.03)
+    # drawn apart, the ratio spreads by both: sqrt(0.3^2 + 0.4^2) = 0.5
+    assert np.log([p.noise_force / p.max_force for p in apart]).std() == pytest.approx(
+        0.5, rel=0.05)
+
+
 def test_population_file_round_trips_and_bad_values_name_file_and_key(tmp_path):
     from study.humans.population import load_population, population_to_toml
 
@@ -362,6 +384,20 @@ def test_told_one_aspect_per_push_they_grip_more_and_couple_less():
     assert person.told(False) == person
     assert PersonParameters(grip=0.2, bias=0.04).told(True) == PersonParameters(grip=0.2,
                                                                               bias=0.04)
+
+
+@pytest.mark.parametrize("isolation_grip", [0.0, 0.25, 1.0])
+def test_isolation_grip_is_the_share_of_isolation_that_tightens_the_grip(isolation_grip):
+    person = PersonParameters(grip=0.2, bias=0.04, tilt_coupling=2.0, isolation=0.5,
+                              isolation_grip=isolation_grip)
+    told = person.told(True)
+    # the grip closes isolation x isolation_grip of its gap to 1; the couplings always
+    # shrink by isolation
+    assert told.grip == pytest.approx(0.2 + 0.5 * isolation_grip * 0.8)
+    assert told.bias == pytest.approx(0.02) and told.tilt_coupling == pytest.approx(1.0)
+    assert told.isolation_grip == isolation_grip
+    with pytest.raises(ValueError, match="isolation_grip"):
+        PersonParameters(isolation_grip=1.5)
 
 
 @pytest.mark.parametrize(("strategy", "min_belief", "one_aspect"), [
