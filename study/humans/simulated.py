@@ -22,8 +22,9 @@ with what the recorded study shows people do (paper Sections 1 and 5, Fig. 1):
 - a push meant for one aspect changes the other: pushing the hand down also tilts the cup
   (``bias``) and turning the cup upright also presses the hand down (``tilt_coupling``);
   holding the hand, they resist part of the motion they do not mean (``grip``): the cup's
-  turn while they move the hand, the hand's shift while they turn the cup; more so when
-  told the robot learns one aspect per push (``isolation``, ``PersonParameters.told``);
+  turn while they move the hand, the hand's shift while they turn the cup; told the robot
+  learns one aspect per push, they couple less (``isolation``) and may grip harder
+  (``isolation_grip``, ``PersonParameters.told``);
 - an aspect that was right at the start and went wrong through the robot's learning is
   undone only with probability ``undo`` per push.
 
