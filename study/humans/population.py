@@ -182,17 +182,16 @@ class PopulationModel:
         effort = math.exp(self.effort_log_sd * z[1])
         onset = self.onset_median * math.exp(self.onset_log_sd * z[6])
         bout = math.exp(self.bout_log_sd * z[8])
+        # signal-dependent noise across people: with k = 1 the noise of a full push is a
+        # share of the person's own hardest push, drawn per person
+        noise = effort**self.noise_effort_exponent
         return PersonParameters(
             force_gain=self.force_gain_median * gain,
             torque_gain=self.torque_gain_median * gain,
             max_force=self.max_force_median * effort,
             max_torque=self.max_torque_median * effort,
-            # signal-dependent noise across people: with k = 1 the noise of a full push is
-            # a share of the person's own hardest push, drawn per person
-            noise_force=self.noise_force_median * effort**self.noise_effort_exponent
-            * math.exp(self.noise_log_sd * z[2]),
-            noise_torque=self.noise_torque_median * effort**self.noise_effort_exponent
-            * math.exp(self.noise_log_sd * z[3]),
+            noise_force=self.noise_force_median * noise * math.exp(self.noise_log_sd * z[2]),
+            noise_torque=self.noise_torque_median * noise * math.exp(self.noise_log_sd * z[3]),
             noise_correlation_time=self.noise_correlation_time,
             bias=max(0.0, self.bias_mean + self.bias_sd * z[4]),
             tilt_coupling=self.tilt_coupling_mean + self.tilt_coupling_sd * z[10],
