@@ -6,6 +6,7 @@ per strategy and task, and the comparison goal for each learner beyond the paper
      learners' tables (``study.design.comparison_differences``): the comparison must run on
      the base study's people, whatever population that protocol names;
   2. phri simulate --protocol P --participants N --seed S --out sessions/<name>-seed<S>
+     (N: the protocol's ``participants`` unless given)
      (an existing, finished study there is kept and re-analysed when every participant
      of it was run with this protocol file and this version of the toolkit's code,
      ``study.provenance.source_sha256``; one run with another version of either is
@@ -96,7 +97,8 @@ def main() -> int:
     parser.add_argument("--protocol", type=Path,
                         default=ROOT / "protocol" / "hri2018-learners.toml")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--participants", type=int, default=12)
+    parser.add_argument("--participants", type=int, default=None,
+                        help="simulated participants (default: the protocol's)")
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
     departures = comparison_differences(BASE, args.protocol)
@@ -106,6 +108,8 @@ def main() -> int:
               file=sys.stderr)
         return 2
     design = load_design(args.protocol)
+    if args.participants is None:
+        args.participants = design.participants
     name = f"{design.name}-seed{args.seed}"
     sessions, report = ROOT / "sessions" / name, ROOT / "reports" / name
     if (sessions / "participants.tsv").exists():

@@ -43,10 +43,12 @@ SCALINGS = ("none", "study_ranges")
 
 
 # What a protocol comparing learners may change against the study it extends: its name,
-# its strategy levels and their instructions, and the learners' own tables; everything else
+# its strategy levels and their instructions, the learners' own tables, and its number of
+# participants (more levels need more rows to fill a Williams square); everything else
 # (tasks, people, interaction, planner, questionnaire) must be the base study's.
-COMPARISON_KEYS = ("study.name", "study.title", "factors.strategy", "learner.bayesian",
-                   "learner.filtered", "learner.confidence", "instructions.strategy")
+COMPARISON_KEYS = ("study.name", "study.title", "study.participants", "factors.strategy",
+                   "learner.bayesian", "learner.filtered", "learner.confidence",
+                   "instructions.strategy")
 
 
 def protocol_differences(base: Mapping[str, object], other: Mapping[str, object], *,

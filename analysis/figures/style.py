@@ -18,28 +18,32 @@ from matplotlib.figure import Figure
 # The paper's two first, then the principled variant and the learners beyond the paper
 # (study.robot.learners.STRATEGIES): the order of bars, lines and legends.
 STRATEGIES: tuple[str, ...] = ("all_at_once", "one_at_a_time", "one_at_a_time_exact",
-                               "bayesian", "filtered", "confidence")
+                               "bayesian", "filtered", "filtered_agreement", "confidence")
 TASKS: tuple[str, ...] = ("one_feature", "two_feature")
 
-# Okabe-Ito colours: distinguishable with every common colour-vision deficiency and in
-# greyscale print (orange is lighter than blue); hatches and line styles tell the
-# strategies apart without colour too.
+# Okabe-Ito colours and a mid grey (its black would be the figures' desired trajectory):
+# distinguishable with every common colour-vision deficiency and in greyscale print (orange
+# is lighter than blue); hatches and line styles tell the strategies apart without colour
+# too.
 STRATEGY_COLORS: dict[str, str] = {
     "all_at_once": "#E69F00", "one_at_a_time": "#0072B2", "one_at_a_time_exact": "#009E73",
-    "bayesian": "#D55E00", "filtered": "#CC79A7", "confidence": "#56B4E9",
+    "bayesian": "#D55E00", "filtered": "#CC79A7", "filtered_agreement": "#888888",
+    "confidence": "#56B4E9",
 }
 STRATEGY_HATCHES: dict[str, str] = {
     "all_at_once": "", "one_at_a_time": "//", "one_at_a_time_exact": "..",
-    "bayesian": "xx", "filtered": "\\\\", "confidence": "--",
+    "bayesian": "xx", "filtered": "\\\\", "filtered_agreement": "++", "confidence": "--",
 }
 STRATEGY_LINESTYLES: dict[str, object] = {
     "all_at_once": "-", "one_at_a_time": "--", "one_at_a_time_exact": ":",
-    "bayesian": "-.", "filtered": (0, (5, 1, 1, 1, 1, 1)), "confidence": (0, (1, 1)),
+    "bayesian": "-.", "filtered": (0, (5, 1, 1, 1, 1, 1)),
+    "filtered_agreement": (0, (3, 1, 1, 1)), "confidence": (0, (1, 1)),
 }
 STRATEGY_LABELS: dict[str, str] = {
     "all_at_once": "All-at-once", "one_at_a_time": "One-at-a-time",
     "one_at_a_time_exact": "One-at-a-time (exact J)", "bayesian": "Bayesian intent",
-    "filtered": "Filtered one-at-a-time", "confidence": "Confidence (Bobu et al.)",
+    "filtered": "Filtered one-at-a-time", "filtered_agreement": "Filtered, on agreement",
+    "confidence": "Confidence (Bobu et al.)",
 }
 TASK_LABELS: dict[str, str] = {
     "one_feature": "Task 1\n(1 feature)",

@@ -1,6 +1,7 @@
 """Learners that infer which feature a push is meant for from more than the one push: a
 Bayesian belief carried over the pushes of one correction, and one-at-a-time with
-low-pass filtered feature scores (the two directions of the paper's Section 5.1).
+low-pass filtered feature scores, alone or updating only when the push agrees with them
+(the two directions of the paper's Section 5.1).
 
 Both keep state from push to push, so ``make_learner`` gives a fresh one per trial; a push
 earlier than the previous one (a new trial or run) starts afresh as well. The pure steps
@@ -196,6 +197,46 @@ class FilteredOneAtATime:
         self._last_time = float(time)
         return _one_feature_update(self.config, self.strategy, theta, delta_phi,
                                    self._filtered.copy(), time)
+
+
+def best_learnable(scores: np.ndarray, learnable: np.ndarray) -> int:
+    """The index Eq. 9 would choose from ``scores``: the largest among learnable features
+    (the first on a tie, as ``np.argmax``)."""
+    return int(np.argmax(np.where(learnable, scores, -np.inf)))
+
+
+@dataclass(eq=False)
+class FilteredAgreement(FilteredOneAtATime):
+    """``FilteredOneAtATime`` that updates only when the filtered scores and the push's own
+    scores choose the same feature, and otherwise not at all.
+
+    Per push: s = |dPhi| / ranges and s_f as in ``FilteredOneAtATime``; with
+    i = argmax s_f and j = argmax s (learnable features only), theta_i <- clip(theta_i -
+    alpha_i dPhi_i) (Eq. 10) when i = j, and theta stays when i != j or the push changes no
+    learnable feature.
+
+    Why: the filter keeps a noisy push from switching the chosen feature, but it also keeps
+    the previous feature for a while after the person really switches, and hands it that
+    push's change of it, which a push on one aspect of the arm makes in the wrong direction
+    (the crosstalk of the paper's Fig. 1). Abstaining on disagreement drops both the noisy
+    switch and the lagging one. Every update it makes is exactly one-at-a-time's update of
+    the same push (same feature, same step), so on the same pushes its updates are a subset
+    of one-at-a-time's: it can only leave out updates, never make one that one-at-a-time
+    would not. The filter's time constant is ``[learner.filtered]``'s (no parameter of its
+    own). Recorded: scores = s_f, chosen = the updated feature (None on disagreement).
+    """
+
+    strategy: str = "filtered_agreement"
+
+    def update(self, theta, delta_phi, *, time=0.0, jacobian=None) -> WeightUpdate:
+        update = super().update(theta, delta_phi, time=time, jacobian=jacobian)
+        instant = np.abs(update.delta_phi) / self.config.ranges
+        own = best_learnable(instant, self.config.learnable)
+        # A push that changes no learnable feature chooses none (as one-at-a-time's).
+        if update.chosen is None or (update.chosen == own and instant[own] > 0):
+            return update
+        return WeightUpdate(update.time, update.strategy, update.theta_before,
+                            update.theta_before, update.delta_phi, None, update.scores)
 
 
 # ---------------------------------------------------------------------------- fitting

@@ -4,7 +4,7 @@ paper's in ``study.robot.learners``, the ones beyond it in ``intent_learners`` a
 
 from __future__ import annotations
 
-from study.robot.intent_learners import BayesianIntent, FilteredOneAtATime
+from study.robot.intent_learners import BayesianIntent, FilteredAgreement, FilteredOneAtATime
 from study.robot.learners import (
     STRATEGIES,
     AllAtOnce,
@@ -17,9 +17,11 @@ from study.robot.relevance_learner import ConfidenceLearner
 
 _CLASSES = {"all_at_once": AllAtOnce, "one_at_a_time": OneAtATime,
             "one_at_a_time_exact": OneAtATimeExact, "bayesian": BayesianIntent,
-            "filtered": FilteredOneAtATime, "confidence": ConfidenceLearner}
+            "filtered": FilteredOneAtATime, "filtered_agreement": FilteredAgreement,
+            "confidence": ConfidenceLearner}
 assert tuple(_CLASSES) == STRATEGIES
-_ONE_FEATURE_PER_PUSH = ("one_at_a_time", "one_at_a_time_exact", "filtered")
+_ONE_FEATURE_PER_PUSH = ("one_at_a_time", "one_at_a_time_exact", "filtered",
+                         "filtered_agreement")
 
 
 def updates_one_feature(strategy: str, config: LearnerConfig) -> bool:
@@ -27,8 +29,9 @@ def updates_one_feature(strategy: str, config: LearnerConfig) -> bool:
     instructions tell the participant ("the robot updates ONLY ONE aspect", paper 4.6; the
     protocol's ``[instructions.strategy]``), which changes how people push
     (``study.humans.simulated.PersonParameters.told``): one-at-a-time and its exact and
-    filtered variants always; ``bayesian`` when ``min_belief`` >= 1/2 (only the feature
-    the correction is more likely about than not moves, ties aside); all-at-once and
+    filtered variants (``filtered``, ``filtered_agreement``) always; ``bayesian`` when
+    ``min_belief`` >= 1/2 (only the feature the correction is more likely about than not
+    moves, ties aside); all-at-once and
     ``confidence`` (every weight, scaled by relevance) never."""
     if strategy not in _CLASSES:
         raise ValueError(f"unknown learning strategy {strategy!r}; expected one of {STRATEGIES}")

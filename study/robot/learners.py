@@ -26,8 +26,9 @@ from study.robot.types import WeightUpdate
 
 PAPER_STRATEGIES = ("all_at_once", "one_at_a_time", "one_at_a_time_exact")
 # Beyond the paper: its Section 5.1 (Bayesian inference on the intended feature, low-pass
-# filtering) and its group's follow-up (Bobu et al., CoRL 2018).
-NEW_STRATEGIES = ("bayesian", "filtered", "confidence")
+# filtering, also updating only when a push agrees with the filter) and its group's
+# follow-up (Bobu et al., CoRL 2018).
+NEW_STRATEGIES = ("bayesian", "filtered", "filtered_agreement", "confidence")
 STRATEGIES = PAPER_STRATEGIES + NEW_STRATEGIES
 
 

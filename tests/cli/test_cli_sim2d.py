@@ -12,13 +12,15 @@ def test_json_schema_and_stdout(tmp_path, capsys):
     assert main(["sim2d", "--human", "noisy", "--runs", "12", "--seed", "3",
                  "--json", str(out)]) == 0
     printed = capsys.readouterr().out
-    for text in ("all_at_once", "one_at_a_time_exact", "bayesian", "filtered", "confidence",
-                 "human weight path", "steps with interaction"):
+    for text in ("all_at_once", "one_at_a_time_exact", "bayesian", "filtered",
+                 "filtered_agreement", "confidence", "human weight path",
+                 "steps with interaction"):
         assert text in printed
     document = json.loads(out.read_text())
     assert (document["human"], document["runs"], document["seed"]) == ("noisy", 12, 3)
     assert set(document["strategies"]) == {"all_at_once", "one_at_a_time", "one_at_a_time_exact",
-                                           "bayesian", "filtered", "confidence"}
+                                           "bayesian", "filtered", "filtered_agreement",
+                                           "confidence"}
     for entry in document["strategies"].values():
         assert set(entry["path_length_per_feature"]) == {"table", "human"}
         assert set(entry["theta_final"]) == {"table", "human"}

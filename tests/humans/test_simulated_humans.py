@@ -402,7 +402,8 @@ def test_isolation_grip_is_the_share_of_isolation_that_tightens_the_grip(isolati
 
 @pytest.mark.parametrize(("strategy", "min_belief", "one_aspect"), [
     ("all_at_once", 0.5, False), ("one_at_a_time", 0.5, True),
-    ("one_at_a_time_exact", 0.5, True), ("filtered", 0.5, True), ("confidence", 0.5, False),
+    ("one_at_a_time_exact", 0.5, True), ("filtered", 0.5, True),
+    ("filtered_agreement", 0.5, True), ("confidence", 0.5, False),
     ("bayesian", 0.5, True), ("bayesian", 0.9, True), ("bayesian", 0.3, False)])
 def test_who_is_told_the_robot_learns_one_aspect_per_push(strategy, min_belief, one_aspect):
     # the learners that move at most one weight per push, whose instructions say so; the

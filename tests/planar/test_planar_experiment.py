@@ -123,15 +123,17 @@ def test_noisy_result_holds_for_other_seeds_and_people(seed, human):
     assert oat.interaction_steps < aao.interaction_steps
 
 
+@pytest.mark.parametrize("learner", ["bayesian", "filtered_agreement"])
 @pytest.mark.parametrize("seed", [0, 2, 9])
-def test_bayesian_learns_no_more_human_weight_and_no_longer_path(seed):
+def test_bayesian_learns_no_more_human_weight_and_no_longer_path(seed, learner):
     # The check, on a few seeds: with the noisy person the Bayesian learner's
     # human-weight path is at most one-at-a-time's and its mean path no longer (README
-    # "Learners compared" reports 60 seeds, and where the paper's mean-path measure differs).
+    # "In the 2-D world" reports 60 seeds, and where the paper's mean-path measure
+    # differs); so are filtered_agreement's, whose updates are one-at-a-time's or none.
     result = run_study(NoisyHuman(), runs=100, seed=seed,
-                       strategies=("one_at_a_time", "bayesian"))
+                       strategies=("one_at_a_time", learner))
     oat = summarise(result.runs["one_at_a_time"])
-    bayes = summarise(result.runs["bayesian"])
+    bayes = summarise(result.runs[learner])
     assert bayes.path_length_per_feature[1] <= oat.path_length_per_feature[1]
     assert bayes.path_length <= oat.path_length
 
@@ -141,6 +143,6 @@ def test_learners_beyond_the_paper_with_the_optimal_person():
     # that reads the push as meant for one feature, and the confidence learner (relevance
     # 1 for a push explained by the table alone), learn exactly what all-at-once learns.
     result = run_study(OptimalHuman(), runs=3, seed=0)
-    for strategy in ("bayesian", "filtered", "confidence"):
+    for strategy in ("bayesian", "filtered", "filtered_agreement", "confidence"):
         for a, b in zip(result.runs["all_at_once"], result.runs[strategy], strict=True):
             np.testing.assert_allclose(a.thetas, b.thetas, atol=1e-12)

@@ -1,4 +1,5 @@
-"""The Bayesian intended-feature learner and filtered one-at-a-time against hand-computed
+"""The Bayesian intended-feature learner and filtered one-at-a-time (alone and updating on
+agreement) against hand-computed
 updates, their invariants, and the parameter fits against data drawn from known values."""
 
 import math
@@ -154,6 +155,56 @@ def test_filtered_by_hand():
     np.testing.assert_allclose(second.theta_after, [0.0, 0.1 + 0.02])
     oat = make_learner("one_at_a_time", _config()).update(first.theta_after, delta)
     assert oat.chosen == 0
+
+
+def test_filtered_agreement_by_hand():
+    """The pushes of ``test_filtered_by_hand``: where the filter (table) and the push
+    (cup) disagree, nothing is learned; a third push that agrees updates as Eq. 10."""
+    config = _config(filtered=FilterParameters(time_constant=0.5))
+    learner = make_learner("filtered_agreement", config)
+    first = learner.update(np.zeros(2), np.array([0.03, -0.05]), time=0.0)
+    assert first.chosen == 1
+    np.testing.assert_allclose(first.theta_after, [0.0, 0.1])
+    delta = np.array([0.08, -0.01])
+    second = learner.update(first.theta_after, delta, time=0.1)
+    s1 = np.array([0.03, 0.05]) / RANGES
+    gain = 1.0 - math.exp(-0.1 / 0.5)
+    np.testing.assert_allclose(second.scores, s1 + gain * (np.abs(delta) / RANGES - s1),
+                               rtol=1e-12)  # the filter still moves
+    assert second.chosen is None
+    np.testing.assert_array_equal(second.theta_after, first.theta_after)
+    third = learner.update(second.theta_after, np.array([0.0, -0.02]), time=0.2)
+    assert third.chosen == 1
+    np.testing.assert_allclose(third.theta_after, [0.0, 0.1 + 0.04])
+
+
+@settings(max_examples=150, deadline=None)
+@given(pushes=st.lists(st.tuples(arrays(float, 2, elements=st.floats(-2, 2, allow_nan=False)),
+                                 st.floats(0.0, 1.0)), min_size=1, max_size=10),
+       tau=st.floats(0.05, 5.0))
+def test_filtered_agreement_makes_only_one_at_a_time_s_updates(pushes, tau):
+    """On any pushes, each update is either exactly one-at-a-time's update of that push from
+    the same weights (feature and step) or none; and it is filtered's whenever the push's
+    own choice is filtered's choice."""
+    config = _config(filtered=FilterParameters(time_constant=tau))
+    agreeing = make_learner("filtered_agreement", config)
+    filtered = make_learner("filtered", config)
+    oat = make_learner("one_at_a_time", config)
+    theta, time = np.array([0.2, -0.3]), 0.0
+    for delta, dt in pushes:
+        time += dt
+        mine = agreeing.update(theta, delta, time=time)
+        theirs = oat.update(theta, delta, time=time)
+        other = filtered.update(theta, delta, time=time)
+        np.testing.assert_array_equal(mine.scores, other.scores)
+        if mine.chosen is None:
+            np.testing.assert_array_equal(mine.theta_after, theta)
+        else:
+            assert mine.chosen == theirs.chosen == other.chosen
+            np.testing.assert_array_equal(mine.theta_after, theirs.theta_after)
+        if theirs.chosen is not None and theirs.chosen == other.chosen:
+            assert mine.chosen == other.chosen
+        theta = mine.theta_after
 
 
 def test_filter_forgets_after_a_long_gap():

@@ -48,7 +48,7 @@ def test_comparison_protocols_are_the_base_study_but_for_the_strategies(path):
 
 def test_learner_tables_reach_the_learners():
     design = load_design(LEARNERS)
-    assert design.factors["strategy"] == ("all_at_once", "one_at_a_time", "filtered")
+    assert design.factors["strategy"] == ("all_at_once", "one_at_a_time", "filtered_agreement")
     config = design.learner_config(ranges=np.array([30.0, 20.0]))
     assert config.bayesian.rationality == 6.6
     assert config.bayesian.correction_gap == 0.6
@@ -99,18 +99,19 @@ def test_confidence_needs_a_model_for_every_learned_feature():
         parse_design(data, source="all.toml")
 
 
-@pytest.mark.parametrize(("path", "conditions"), [(LEARNERS, 6), (ALL_LEARNERS, 12)],
+@pytest.mark.parametrize(("path", "conditions"), [(LEARNERS, 6), (ALL_LEARNERS, 14)],
                          ids=lambda v: getattr(v, "name", str(v)))
 def test_k_strategy_designs_are_counterbalanced(path, conditions):
     design = load_design(path)
     assert len(design.conditions) == conditions
     rows = len(williams_square(conditions))
     assert rows == conditions  # even: one square
-    balance = study_balance(design, 12)
-    assert balance.complete_squares == (12 % rows == 0)
+    participants = design.participants
+    balance = study_balance(design, participants)
+    assert balance.complete_squares and participants % rows == 0
     assert balance.positions_balanced and balance.carryover_balanced
     # every participant meets every condition once, trials_per_condition times in a row
-    assert np.all(balance.position_counts.sum(axis=1) == 12)
+    assert np.all(balance.position_counts.sum(axis=1) == participants)
 
 
 def test_protocol_differences_find_every_changed_key(tmp_path):

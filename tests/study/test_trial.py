@@ -326,12 +326,15 @@ def test_no_planner_kernel_is_compiled_inside_a_trial():
 
 def test_people_push_as_each_strategy_s_instructions_tell_them():
     # told that the robot learns one aspect per push (one-at-a-time, and the Bayesian and
-    # filtered learners of the learner-comparison protocol), the same person on the same
-    # seed grips more and couples less; told all-at-once or confidence, they do not
+    # filtered learners, alone or on agreement, of the learner-comparison protocol), the
+    # same person on the same seed grips more and couples less; told all-at-once or
+    # confidence, they do not
     design = load_design(PROTOCOL.parent / "hri2018-all-learners.toml")
     people = {s: build("one_feature", s, human="noisy", seed=3, design=design).human.params
-              for s in ("all_at_once", "confidence", "one_at_a_time", "bayesian", "filtered")}
+              for s in ("all_at_once", "confidence", "one_at_a_time", "bayesian", "filtered",
+                        "filtered_agreement")}
     assert people["confidence"] == people["all_at_once"]
     told = people["all_at_once"].told(True)
     assert told != people["all_at_once"]
     assert people["one_at_a_time"] == people["bayesian"] == people["filtered"] == told
+    assert people["filtered_agreement"] == told
