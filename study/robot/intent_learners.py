@@ -17,7 +17,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
-from study.robot.learners import LearnerConfig, _checked, _one_feature_update, exact_scores
+from study.robot.learners import (
+    LearnerConfig,
+    _checked,
+    _one_feature_update,
+    best_learnable,
+    exact_scores,
+)
 from study.robot.types import WeightUpdate
 
 
@@ -197,12 +203,6 @@ class FilteredOneAtATime:
         self._last_time = float(time)
         return _one_feature_update(self.config, self.strategy, theta, delta_phi,
                                    self._filtered.copy(), time)
-
-
-def best_learnable(scores: np.ndarray, learnable: np.ndarray) -> int:
-    """The index Eq. 9 would choose from ``scores``: the largest among learnable features
-    (the first on a tie, as ``np.argmax``)."""
-    return int(np.argmax(np.where(learnable, scores, -np.inf)))
 
 
 @dataclass(eq=False)

@@ -176,6 +176,12 @@ class AllAtOnce:
         )
 
 
+def best_learnable(scores: np.ndarray, learnable: np.ndarray) -> int:
+    """The index Eq. 9 chooses from ``scores``: the largest among learnable features (the
+    first on a tie, as ``np.argmax``)."""
+    return int(np.argmax(np.where(learnable, scores, -np.inf)))
+
+
 def _one_feature_update(
     config: LearnerConfig,
     strategy: str,
@@ -187,9 +193,8 @@ def _one_feature_update(
     """Eq. 10: update only the best-scoring learnable feature with its own, un-normalised
     difference. Frozen features are never chosen; when no learnable feature scores above
     zero (nothing changed) no feature is chosen and theta stays."""
-    masked = np.where(config.learnable, scores, -np.inf)
-    chosen = int(np.argmax(masked))
-    if not masked[chosen] > 0:
+    chosen = best_learnable(scores, config.learnable)
+    if not (config.learnable[chosen] and scores[chosen] > 0):
         return WeightUpdate(time, strategy, theta, theta, delta_phi, None, scores)
     # Only the chosen entry is stepped and clipped, so no other weight can move (not even
     # one that started outside the bounds).
