@@ -265,11 +265,12 @@ def test_scene_kinematics_are_the_fr3s(franka, scene):
             # The comparison covers the whole motion, densely: how many cycles a Python loop
             # sees depends on the machine's load (1400 idle, 281 once in CI), so the test
             # asserts coverage, not a count: from the start to the goal in steps under
-            # 0.05 rad (at the 0.8 rad/s cap that is still a sample every 60 ms).
+            # 0.1 rad (at the 0.8 rad/s cap a sample at least every 125 ms; a stall of the
+            # loop once left a 0.075 rad step in a fresh-clone CI run).
             seen = np.array(seen)
             assert np.abs(seen[0] - start).max() < 0.02
             assert np.abs(seen[-1] - goal).max() < 0.05
-            assert np.abs(np.diff(seen, axis=0)).max() < 0.05
+            assert np.abs(np.diff(seen, axis=0)).max() < 0.1
             # The first few states straddle the switch from idle reading to torque control;
             # under a loaded machine franky-sim's O_T_EE there lagged its q by ~5e-6 (seen
             # once in 4 full CI runs). Kinematics are compared along the motion after it.
