@@ -198,8 +198,9 @@ class FilteredOneAtATime:
         if self._last_time is not None and time < self._last_time:
             self._filtered = None
         dt = 0.0 if self._last_time is None else time - self._last_time
-        self._filtered = filter_scores(self._filtered, np.abs(delta_phi) / self.config.ranges,
-                                       dt, self.config.filtered.time_constant)
+        self._filtered = filter_scores(self._filtered,
+                                       intent_scores(delta_phi, self.config.ranges), dt,
+                                       self.config.filtered.time_constant)
         self._last_time = float(time)
         return _one_feature_update(self.config, self.strategy, theta, delta_phi,
                                    self._filtered.copy(), time)
@@ -230,7 +231,7 @@ class FilteredAgreement(FilteredOneAtATime):
 
     def update(self, theta, delta_phi, *, time=0.0, jacobian=None) -> WeightUpdate:
         update = super().update(theta, delta_phi, time=time, jacobian=jacobian)
-        instant = np.abs(update.delta_phi) / self.config.ranges
+        instant = intent_scores(update.delta_phi, self.config.ranges)
         own = best_learnable(instant, self.config.learnable)
         # A push that changes no learnable feature chooses none (as one-at-a-time's).
         if update.chosen is None or (update.chosen == own and instant[own] > 0):

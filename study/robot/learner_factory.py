@@ -31,8 +31,8 @@ def updates_one_feature(strategy: str, config: LearnerConfig) -> bool:
     (``study.humans.simulated.PersonParameters.told``): one-at-a-time and its exact and
     filtered variants (``filtered``, ``filtered_agreement``) always; ``bayesian`` when
     ``min_belief`` >= 1/2 (only the feature the correction is more likely about than not
-    moves, ties aside); all-at-once and
-    ``confidence`` (every weight, scaled by relevance) never."""
+    moves, ties aside); all-at-once and ``confidence`` (every weight, scaled by relevance)
+    never."""
     if strategy not in _CLASSES:
         raise ValueError(f"unknown learning strategy {strategy!r}; expected one of {STRATEGIES}")
     if strategy == "bayesian":
